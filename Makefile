@@ -1,0 +1,51 @@
+# Two entry points for a fresh machine: `make demo` and `make test`.
+# Both create .venv, install the pinned dependencies and build msgs/ into it,
+# and do nothing of that again while its inputs are unchanged.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+DATA ?= $(abspath ../shared/data)
+DEMO_DIR ?= out/demo
+MSG_SOURCES := $(wildcard msgs/*/CMakeLists.txt msgs/*/package.xml msgs/*/msg/*.msg msgs/*/srv/*.srv) msgs/build.py
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export KINESTREAM_DATA := $(DATA)
+
+.PHONY: all setup demo test bench lint clean
+
+all: test
+
+$(VENV)/.deps: requirements.lock
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -r requirements.lock
+	touch $@
+
+$(VENV)/.msgs: $(VENV)/.deps $(MSG_SOURCES)
+	mkdir -p build
+	$(PY) msgs/build.py --venv $(VENV) --build-dir build > build/msgs.log 2>&1 || { tail -40 build/msgs.log; exit 1; }
+	touch $@
+
+$(VENV)/.kinestream: $(VENV)/.msgs pyproject.toml
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	touch $@
+
+setup: $(VENV)/.kinestream
+
+demo: setup
+	mkdir -p $(DEMO_DIR)
+	$(PY) launch_scripts/replay_c3d.py --c3d $(DATA)/custom/ChgtDirection04.c3d --rate 0 \
+		--record $(DEMO_DIR)/ChgtDirection04_$$(date +%Y%m%d_%H%M%S) --summary
+
+test: setup
+	$(PY) -m pytest -q tests
+
+bench: setup
+	$(PY) bench/replay_record.py
+
+lint: setup
+	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream
+	$(VENV)/bin/ruff format --check core nodes launch_scripts tests bench msgs kinestream
+
+clean:
+	rm -rf build $(VENV) out

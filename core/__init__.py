@@ -1,0 +1,1 @@
+"""Computations of kinestream: plain Python and numpy, never rclpy."""

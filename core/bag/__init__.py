@@ -1,0 +1,1 @@
+"""Recording in the rosbag2 layout with MCAP storage: writer, metadata, recovery, msg definitions."""

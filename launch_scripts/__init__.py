@@ -1,0 +1,1 @@
+"""Launch scripts: start graphs of kinestream nodes."""
