@@ -11,7 +11,7 @@ string name
 # file, which carries no plate geometry.
 uint8 type
 
-# Force applied by the subject on the plate, N.
+# Ground reaction force: force of the plate on the subject, N.
 float64[] force
 
 # Moment of that force about the plate's reference point (the centre of its
