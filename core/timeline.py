@@ -1,0 +1,33 @@
+"""Pacing of a replay: when, on the wall clock, an item of a recorded timeline is due."""
+
+from __future__ import annotations
+
+import math
+
+
+class Schedule:
+    """Map timeline time (s) to monotonic wall-clock time (s) at a replay rate.
+
+    ``rate`` 1.0 replays in real time, 2.0 twice as fast; 0.0 means as fast as
+    possible, so every item is due at once. ``restart`` anchors the schedule,
+    at the start and after a pause or a seek.
+    """
+
+    def __init__(self, rate: float) -> None:
+        if not (math.isfinite(rate) and rate >= 0.0):
+            msg = f'rate {rate}: must be a finite number >= 0 (0 as fast as possible)'
+            raise ValueError(msg)
+        self.rate = rate
+        self._timeline_origin = 0.0
+        self._wall_origin = 0.0
+
+    def restart(self, timeline_time: float, wall_time: float) -> None:
+        """Make ``timeline_time`` due at ``wall_time``."""
+        self._timeline_origin = timeline_time
+        self._wall_origin = wall_time
+
+    def due(self, timeline_time: float) -> float:
+        """Wall-clock time at which ``timeline_time`` is due (-inf at rate 0)."""
+        if self.rate == 0.0:
+            return -math.inf
+        return self._wall_origin + (timeline_time - self._timeline_origin) / self.rate
