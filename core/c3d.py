@@ -13,15 +13,14 @@ from typing import TYPE_CHECKING, Any
 
 import ezc3d
 import numpy as np
-
 from kinestream.core.capture import (
     Analogs,
     Capture,
     ForcePlate,
     ForcePlates,
     Markers,
-    unique_labels,
     uniform_sampling,
+    unique_labels,
 )
 from kinestream.core.errors import CaptureError
 from kinestream.core.units import length_scale, to_si
@@ -41,6 +40,7 @@ def processor_type(path: Path) -> str:
 
     Raises:
         CaptureError: the file is missing, too short, or not a C3D file.
+
     """
     try:
         with path.open('rb') as stream:
@@ -149,7 +149,9 @@ def _plates(
                 cop_valid=loaded,
             )
         )
-    return ForcePlates(sampling=uniform_sampling(frame_times, rate, per_frame), plates=tuple(plates))
+    return ForcePlates(
+        sampling=uniform_sampling(frame_times, rate, per_frame), plates=tuple(plates)
+    )
 
 
 def _analogs(
@@ -189,6 +191,7 @@ def read_c3d(path: Path | str, *, force_plates: bool = True) -> Capture:
     Raises:
         CaptureError: missing, truncated or unreadable file, or inconsistent
             parameters; the message names the file and the field.
+
     """
     path = Path(path)
     c3d = _read(path, force_plates=force_plates)

@@ -30,6 +30,7 @@ class Markers:
         labels: marker labels, length M, unique.
         positions: (F, M, 3) positions in the lab frame, m; NaN where invalid.
         residuals: (F, M) reconstruction residuals, m; NaN where unknown or invalid.
+
     """
 
     labels: tuple[str, ...]
@@ -52,6 +53,7 @@ class SubSampling:
         rate: sample rate, Hz.
         times: (S,) sample times on the capture timeline, s.
         offsets: (F + 1,) index of the first sample of each point frame.
+
     """
 
     rate: float
@@ -78,6 +80,7 @@ class ForcePlate:
         free_moment: (S, 3) free moment about the centre of pressure, N m; NaN
             where unloaded.
         cop_valid: (S,) true where the normal force exceeds the loading threshold.
+
     """
 
     name: str
@@ -107,6 +110,7 @@ class Analogs:
         labels: channel labels, length C, unique.
         units: SI unit of each channel ("V", "N", "N m", ...), length C.
         values: (S, C) values in those units.
+
     """
 
     sampling: SubSampling
@@ -129,6 +133,7 @@ class Capture:
         markers: marker trajectories.
         force_plates: force plates, or None when the capture has none.
         analogs: analog channels, or None when the capture has none.
+
     """
 
     source: Path

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-
 from kinestream.core.capture import (
     Capture,
     ForcePlate,
@@ -44,6 +43,7 @@ class Table:
             older SIMM format); bare lines are kept under their text with value ''.
         columns: column names, the first is ``time``.
         data: (N, C) values, time in column 0.
+
     """
 
     source: Path
@@ -99,6 +99,7 @@ def read_table(path: Path | str) -> Table:
     Raises:
         CaptureError: missing file, no ``endheader`` line, or a cell that is
             not a number; the message names the file and line.
+
     """
     path = Path(path)
     lines = _lines(path)
@@ -116,7 +117,9 @@ def read_table(path: Path | str) -> Table:
         if not sep:
             key, _, value = text.partition(' ')
         header[key.strip()] = value.strip()
-    columns = tuple(lines[end + 1].split('\t') if '\t' in lines[end + 1] else lines[end + 1].split())
+    columns = tuple(
+        lines[end + 1].split('\t') if '\t' in lines[end + 1] else lines[end + 1].split()
+    )
     columns = tuple(c.strip() for c in columns if c.strip())
     if not columns or columns[0].lower() != 'time':
         msg = f'{path}:{end + 2}: first column is {columns[:1]}, expected "time"'
@@ -135,6 +138,7 @@ def read_trc(path: Path | str) -> tuple[FloatArray, float, Markers]:
 
     Raises:
         CaptureError: missing file, malformed header or unknown Units.
+
     """
     path = Path(path)
     lines = _lines(path)
@@ -178,6 +182,7 @@ def grf_force_plates(table: Table, frame_times: FloatArray) -> ForcePlates:
 
     Raises:
         CaptureError: a group lacks a column; the message names it.
+
     """
     prefixes = [c.removesuffix('force_vx') for c in table.columns if c.endswith('force_vx')]
     if not prefixes:

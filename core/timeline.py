@@ -31,3 +31,16 @@ class Schedule:
         if self.rate == 0.0:
             return -math.inf
         return self._wall_origin + (timeline_time - self._timeline_origin) / self.rate
+
+
+NS = 1_000_000_000
+
+
+def to_ns(seconds: float) -> int:
+    """Seconds on a timeline as integer nanoseconds (rounded)."""
+    return round(seconds * NS)
+
+
+def sec_nanosec(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a ROS time at ``seconds``, nanosec in [0, 1e9)."""
+    return divmod(to_ns(seconds), NS)

@@ -69,7 +69,11 @@ def build(venv: Path, build_dir: Path, package: str) -> None:
     target = build_dir / package
     subprocess.run(
         [
-            'cmake', '-S', str(source), '-B', str(target),
+            'cmake',
+            '-S',
+            str(source),
+            '-B',
+            str(target),
             f'-DCMAKE_INSTALL_PREFIX={prefix}',
             f'-DPython3_EXECUTABLE={venv / "bin" / "python"}',
             '-DBUILD_TESTING=OFF',

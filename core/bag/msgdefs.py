@@ -15,10 +15,9 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from kinestream.core.errors import BagError
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.base import Nodetype
-
-from kinestream.core.errors import BagError
 
 SEPARATOR = '=' * 80
 

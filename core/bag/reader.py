@@ -7,12 +7,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import yaml
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-
 from kinestream.core.bag.metadata import read_metadata
 from kinestream.core.bag.topics import QOS_DURATIONS, TopicInfo
 from kinestream.core.errors import BagError
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -60,7 +59,10 @@ def bag_info(bag: Path | str) -> BagInfo:
             )
             for t in info['topics_with_message_count']
         )
-        counts = {t['topic_metadata']['name']: int(t['message_count']) for t in info['topics_with_message_count']}
+        counts = {
+            t['topic_metadata']['name']: int(t['message_count'])
+            for t in info['topics_with_message_count']
+        }
         files = tuple(path / f for f in info['relative_file_paths'])
         start = int(info['starting_time']['nanoseconds_since_epoch'])
         duration = int(info['duration']['nanoseconds'])
@@ -70,7 +72,9 @@ def bag_info(bag: Path | str) -> BagInfo:
     if info.get('storage_identifier') != 'mcap':
         msg = f'{path / "metadata.yaml"}: storage_identifier is {info.get("storage_identifier")!r}, not mcap'
         raise BagError(msg)
-    return BagInfo(path=path, topics=topics, message_counts=counts, files=files, start=start, duration=duration)
+    return BagInfo(
+        path=path, topics=topics, message_counts=counts, files=files, start=start, duration=duration
+    )
 
 
 def qos_durations_ns(profile: dict[str, Any]) -> dict[str, int]:
@@ -82,7 +86,9 @@ def qos_durations_ns(profile: dict[str, Any]) -> dict[str, int]:
     }
 
 
-def read_messages(bag: Path | str, *, topics: Collection[str] | None = None) -> Iterator[RawMessage]:
+def read_messages(
+    bag: Path | str, *, topics: Collection[str] | None = None
+) -> Iterator[RawMessage]:
     """Every message of a recording, file after file, each file in log-time order."""
     info = bag_info(bag)
     for file in info.files:

@@ -16,16 +16,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import yaml
+from kinestream.core.bag.metadata import METADATA, metadata, write_metadata
+from kinestream.core.bag.topics import FileStats, TopicInfo
+from kinestream.core.bag.writer import LIBRARY
+from kinestream.core.errors import BagError
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
-
-from kinestream.core.bag.metadata import METADATA, metadata, write_metadata
-from kinestream.core.bag.topics import FileStats, TopicInfo
-from kinestream.core.bag.writer import LIBRARY
-from kinestream.core.errors import BagError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -39,6 +38,7 @@ class Recovery:
         bag: the bag directory.
         repaired: MCAP files rewritten from their complete chunks.
         messages: messages in the bag after recovery, per file name.
+
     """
 
     bag: Path
@@ -68,9 +68,7 @@ def _complete(path: Path) -> tuple[list[TopicInfo], FileStats] | None:
         return None
     stats = summary.statistics
     topics = [_topic(c, summary.schemas.get(c.schema_id)) for c in summary.channels.values()]
-    counts = {
-        summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()
-    }
+    counts = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
     return topics, FileStats(
         path=path.name,
         start=stats.message_start_time,
@@ -116,7 +114,9 @@ def _repair(path: Path) -> tuple[list[TopicInfo], FileStats]:
         }
         for m in sorted(messages, key=lambda m: m.log_time):
             if m.channel_id in ids:
-                writer.add_message(ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+                writer.add_message(
+                    ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence
+                )
                 stats.add(channels[m.channel_id].topic, m.log_time)
         writer.finish()
     path.rename(path.with_name(path.name + '.truncated'))
@@ -135,6 +135,7 @@ def recover(bag: Path | str) -> Recovery:
 
     Raises:
         BagError: the directory has no MCAP file, or has a metadata.yaml already.
+
     """
     path = Path(bag)
     if (path / METADATA).exists():

@@ -27,6 +27,7 @@ class TopicInfo:
             avoid_ros_namespace_conventions).
         type_hash: the type description hash (``RIHS01_...``), '' if unknown.
         serialization_format: ``cdr``.
+
     """
 
     name: str

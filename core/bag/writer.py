@@ -11,17 +11,20 @@ from __future__ import annotations
 from importlib.metadata import version
 from typing import TYPE_CHECKING
 
-from mcap.writer import CompressionType, Writer
-
 from kinestream.core.bag.metadata import metadata, write_metadata
 from kinestream.core.bag.msgdefs import message_definition
 from kinestream.core.bag.topics import FileStats, TopicInfo
 from kinestream.core.errors import BagError
+from mcap.writer import CompressionType, Writer
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
+COMPRESSION = {
+    'zstd': CompressionType.ZSTD,
+    'lz4': CompressionType.LZ4,
+    'none': CompressionType.NONE,
+}
 LIBRARY = f'kinestream {version("kinestream")}, mcap {version("mcap")}'
 
 
@@ -60,6 +63,7 @@ class BagWriter:
         max_file_size: start a new MCAP file once one reaches this many bytes (0: never).
         max_file_duration: start a new MCAP file once one spans this many
             nanoseconds of log time (0: never).
+
     """
 
     def __init__(
@@ -112,7 +116,9 @@ class BagWriter:
         if self._writer is not None:
             self._register(self._writer, topic)
 
-    def write(self, topic: str, data: bytes, *, log_time: int, publish_time: int | None = None) -> None:
+    def write(
+        self, topic: str, data: bytes, *, log_time: int, publish_time: int | None = None
+    ) -> None:
         """Write one serialized message (CDR bytes) with its log time, ns."""
         if topic not in self._topics:
             msg = f'{topic}: topic was not added to {self.path}'
@@ -149,7 +155,9 @@ class BagWriter:
         if self._writer is not None and self._stream is not None:
             stats = self._files[-1]
             full = self._max_size and self._stream.tell() >= self._max_size
-            long = self._max_duration and stats.count and log_time - stats.start >= self._max_duration
+            long = (
+                self._max_duration and stats.count and log_time - stats.start >= self._max_duration
+            )
             if full or long:
                 self._finish_file()
         if self._writer is None:

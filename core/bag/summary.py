@@ -1,0 +1,38 @@
+"""A printable summary of a recording: topics, types, message counts, duration, size, where."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from kinestream.core.bag.reader import bag_info
+
+
+def _size(n_bytes: int) -> str:
+    size = float(n_bytes)
+    for unit in ('B', 'KiB', 'MiB', 'GiB'):
+        if size < 1024 or unit == 'GiB':
+            return f'{size:.1f} {unit}' if unit != 'B' else f'{n_bytes} B'
+        size /= 1024
+    return f'{n_bytes} B'
+
+
+def bag_summary(bag: Path | str) -> str:
+    """Several lines describing the recording at ``bag`` (from its metadata.yaml)."""
+    info = bag_info(bag)
+    path = Path(bag).resolve()
+    size = sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+    width = max((len(t.name) for t in info.topics), default=5)
+    lines = [
+        f'bag:      {path}',
+        f'files:    {", ".join(f.name for f in info.files)}',
+        f'size:     {_size(size)}',
+        f'start:    {info.start / 1e9:.6f} s',
+        f'duration: {info.duration / 1e9:.6f} s',
+        f'messages: {sum(info.message_counts.values())}',
+        'topics:',
+    ]
+    lines += [
+        f'  {t.name:<{width}}  {info.message_counts.get(t.name, 0):>8}  {t.type}'
+        for t in info.topics
+    ]
+    return '\n'.join(lines)

@@ -1,0 +1,158 @@
+"""The messages of one point frame of a capture, as CDR bytes: markers, force plates, analogs, 3-D view.
+
+Built as rosbags messages and serialized by :mod:`kinestream.core.cdr`, so a
+replay publishes them as serialized bytes; subscribers receive ordinary
+kinestream_msgs / visualization_msgs messages. Units are SI (m, N, N m); the
+frame is ``frame_id`` (the lab frame of the capture).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from kinestream.core.cdr import message_type, serialize
+from kinestream.core.timeline import sec_nanosec
+
+if TYPE_CHECKING:
+    from kinestream.core.capture import Capture
+
+MARKER_FRAME = 'kinestream_msgs/msg/MarkerFrame'
+FORCE_PLATE_FRAME = 'kinestream_msgs/msg/ForcePlateFrame'
+ANALOG_FRAME = 'kinestream_msgs/msg/AnalogFrame'
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+MARKER_DIAMETER = 0.014  # m
+MARKER_COLOR = (0.1, 0.6, 1.0, 1.0)  # RGBA
+
+
+def _t(name: str) -> Any:  # noqa: ANN401 - a rosbags message class
+    return message_type(name)
+
+
+def _header(seconds: float, frame_id: str) -> Any:  # noqa: ANN401 - std_msgs/Header
+    sec, nanosec = sec_nanosec(seconds)
+    return _t('std_msgs/msg/Header')(
+        stamp=_t('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec), frame_id=frame_id
+    )
+
+
+def _flat(values: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    return np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+
+
+def marker_frame(capture: Capture, index: int, frame_id: str) -> bytes:
+    """kinestream_msgs/MarkerFrame of point frame ``index``."""
+    markers = capture.markers
+    return serialize(
+        _t(MARKER_FRAME)(
+            header=_header(float(capture.frame_times[index]), frame_id),
+            frame_index=index,
+            rate=capture.point_rate,
+            labels=list(markers.labels),
+            positions=_flat(markers.positions[index]),
+            valid=markers.valid[index],
+            residuals=_flat(markers.residuals[index]),
+        ),
+        MARKER_FRAME,
+    )
+
+
+def force_plate_frame(capture: Capture, index: int, frame_id: str) -> bytes:
+    """kinestream_msgs/ForcePlateFrame of point frame ``index``: every plate, every sub-sample."""
+    plates = capture.force_plates
+    if plates is None:
+        msg = f'{capture.source}: the capture has no force plates'
+        raise ValueError(msg)
+    window = plates.sampling.frame(index)
+    samples = window.stop - window.start
+    first = float(plates.sampling.times[window.start] if samples else capture.frame_times[index])
+    plate_type = _t('kinestream_msgs/msg/ForcePlate')
+    return serialize(
+        _t(FORCE_PLATE_FRAME)(
+            header=_header(first, frame_id),
+            frame_index=index,
+            sample_rate=plates.sampling.rate,
+            samples=samples,
+            plates=[
+                plate_type(
+                    name=p.name,
+                    type=p.type,
+                    force=_flat(p.force[window]),
+                    moment=_flat(p.moment[window]),
+                    center_of_pressure=_flat(p.center_of_pressure[window]),
+                    free_moment=_flat(p.free_moment[window]),
+                    cop_valid=np.ascontiguousarray(p.cop_valid[window]),
+                    corners=_flat(p.corners),
+                )
+                for p in plates.plates
+            ],
+        ),
+        FORCE_PLATE_FRAME,
+    )
+
+
+def analog_frame(capture: Capture, index: int, frame_id: str) -> bytes:
+    """kinestream_msgs/AnalogFrame of point frame ``index``: every channel, every sub-sample."""
+    analogs = capture.analogs
+    if analogs is None:
+        msg = f'{capture.source}: the capture has no analog channels'
+        raise ValueError(msg)
+    window = analogs.sampling.frame(index)
+    return serialize(
+        _t(ANALOG_FRAME)(
+            header=_header(float(analogs.sampling.times[window.start]), frame_id),
+            frame_index=index,
+            sample_rate=analogs.sampling.rate,
+            samples=window.stop - window.start,
+            labels=list(analogs.labels),
+            units=list(analogs.units),
+            values=_flat(analogs.values[window]),
+        ),
+        ANALOG_FRAME,
+    )
+
+
+def markers_view(capture: Capture, index: int, frame_id: str) -> bytes:
+    """visualization_msgs/MarkerArray of a frame: its valid markers as one sphere list."""
+    positions = capture.markers.positions[index][capture.markers.valid[index]]
+    point = _t('geometry_msgs/msg/Point')
+    vector = _t('geometry_msgs/msg/Vector3')
+    quaternion = _t('geometry_msgs/msg/Quaternion')
+    r, g, b, a = MARKER_COLOR
+    marker = _t('visualization_msgs/msg/Marker')
+    spheres = marker(
+        header=_header(float(capture.frame_times[index]), frame_id),
+        ns='markers',
+        id=0,
+        type=marker.SPHERE_LIST,
+        action=marker.ADD,
+        pose=_t('geometry_msgs/msg/Pose')(
+            position=point(x=0.0, y=0.0, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        ),
+        scale=vector(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
+        color=_t('std_msgs/msg/ColorRGBA')(r=r, g=g, b=b, a=a),
+        lifetime=_t('builtin_interfaces/msg/Duration')(sec=0, nanosec=0),
+        frame_locked=False,
+        points=[point(x=x, y=y, z=z) for x, y, z in positions.tolist()],
+        colors=[],
+        texture_resource='',
+        texture=_t('sensor_msgs/msg/CompressedImage')(
+            header=_header(0.0, ''), format='', data=np.zeros(0, dtype=np.uint8)
+        ),
+        uv_coordinates=[],
+        text='',
+        mesh_resource='',
+        mesh_file=_t('visualization_msgs/msg/MeshFile')(
+            filename='', data=np.zeros(0, dtype=np.uint8)
+        ),
+        mesh_use_embedded_materials=False,
+    )
+    return serialize(_t(MARKER_ARRAY)(markers=[spheres]), MARKER_ARRAY)
+
+
+def view_stride(point_rate: float, view_rate: float) -> int:
+    """Every how many frames the 3-D view is published to stay at or under ``view_rate`` (0: off)."""
+    if view_rate <= 0.0:
+        return 0
+    return max(1, math.ceil(point_rate / view_rate))

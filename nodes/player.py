@@ -1,0 +1,118 @@
+"""Player node: a recording back onto its original topics and types, with its original bytes.
+
+Parameters
+----------
+    bag: the bag directory (rosbag2 layout, MCAP).
+    rate: 1.0 at the pace of the recording's log times, 2.0 twice as fast, 0
+        as fast as the subscribers take it without loss.
+    topics: topics to play (empty: every recorded topic).
+    loop: play again from the start after the end.
+    start_paused, wait_for_subscribers, wait_timeout, exit_on_finish: as for the replay node.
+
+Messages are published as the serialized bytes recorded, so their header
+stamps are the original ones. Reliability and durability are those the
+original publishers offered. Status on ``player/status``; services ``~/pause``,
+``~/resume``, ``~/seek`` (the index of the next message to play).
+
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING, Any
+
+from kinestream.core.bag.reader import bag_info, read_messages
+from kinestream.core.errors import KinestreamError
+from kinestream.nodes.interfaces import message_class
+from kinestream.nodes.qos import qos_from_dict
+from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from kinestream.core.bag.topics import TopicInfo
+    from rclpy.publisher import Publisher
+
+
+def playback_qos(topic: TopicInfo, rate: float) -> QoSProfile:
+    """QoS of a played topic: the recorded reliability and durability, the stream's history."""
+    qos = data_qos(rate)
+    if topic.offered_qos:
+        offered = qos_from_dict(topic.offered_qos[0])
+        qos.reliability = offered.reliability
+        if offered.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+            qos.history = HistoryPolicy.KEEP_LAST
+            qos.depth = 1
+    return qos
+
+
+class BagPlayer(Node):
+    """Plays a recording; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('player', **kwargs)
+        bag = str(self.declare_parameter('bag', '').value)
+        topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
+        options = StreamOptions(
+            rate=float(self.declare_parameter('rate', 1.0).value),
+            loop=bool(self.declare_parameter('loop', False).value),
+            start_paused=bool(self.declare_parameter('start_paused', False).value),
+            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        if not bag:
+            msg = 'parameter bag: empty; give a bag directory'
+            raise KinestreamError(msg)
+        info = bag_info(bag)
+        wanted = {self.resolve_topic_name(t) for t in topics}
+        unknown = wanted - {t.name for t in info.topics}
+        if unknown:
+            msg = f'parameter topics: {", ".join(sorted(unknown))} not recorded in {bag}'
+            raise KinestreamError(msg)
+        played = [t for t in info.topics if not wanted or t.name in wanted]
+        self._outputs: dict[str, Publisher[Any]] = {
+            t.name: self.create_publisher(
+                message_class(t.type), t.name, playback_qos(t, options.rate)
+            )
+            for t in played
+        }
+        self._messages = list(read_messages(bag, topics=list(self._outputs)))
+        if not self._messages:
+            msg = f'{bag}: no message to play on {", ".join(self._outputs) or "any topic"}'
+            raise KinestreamError(msg)
+        self.streamer = Streamer(
+            self,
+            source=str(bag),
+            times=[m.log_time / 1e9 for m in self._messages],
+            emit=self._message,
+            publishers=list(self._outputs.values()),
+            options=options,
+            status_topic='player/status',
+        )
+        self.get_logger().info(
+            f'{bag}: {len(self._messages)} messages on {len(played)} topics; rate {options.rate:g}'
+        )
+        self.streamer.start()
+
+    def _message(self, index: int) -> Iterator[tuple[Publisher[Any], bytes]]:
+        message = self._messages[index]
+        yield self._outputs[message.topic], message.data
+
+    def destroy_node(self) -> None:
+        """Stop playing, then destroy the node."""
+        self.streamer.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Play until shut down, or until the end with ``exit_on_finish``; 1 on a bad bag."""
+    return run_stream_node(BagPlayer, 'player', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,229 @@
+"""Recorder node: topics to a rosbag2-layout MCAP recording, as the serialized bytes received.
+
+Parameters
+----------
+    output: the bag directory; must not exist.
+    topics: topics to record (empty: every topic with a publisher, but ``exclude``).
+    exclude: topics never recorded when recording all (default /rosout, /parameter_events).
+    compression: chunk compression, zstd (default), lz4 or none.
+    chunk_size: uncompressed bytes per MCAP chunk.
+    max_bag_size: bytes after which a new MCAP file is started (0: never).
+    max_bag_duration: seconds of log time after which a new MCAP file is started (0: never).
+    flush_period: seconds between forced chunk completions: at most this much
+        is lost when the recorder is killed.
+    discovery_period: seconds between looks for new topics.
+    log_time: ``header`` (default): the message's header stamp, the capture
+        timeline (headerless messages take the last stamp seen); ``receive``:
+        the wall-clock time of reception, as rosbag2 does.
+    finish_on_status: a kinestream_msgs/ReplayStatus topic; once it reports
+        FINISHED and every topic it lists has been recorded as many times as it
+        says, the recorder closes the bag and exits.
+
+Subscriptions are raw (no deserialisation), reliable when every publisher is,
+KEEP_ALL; the offered QoS and type hash of the publishers go to the metadata.
+
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import rclpy
+from kinestream.core.bag.msgdefs import has_leading_header, message_definition
+from kinestream.core.bag.topics import TopicInfo, header_stamp_ns
+from kinestream.core.bag.writer import BagWriter
+from kinestream.core.errors import KinestreamError
+from kinestream.nodes.interfaces import message_class
+from kinestream.nodes.qos import qos_to_dict, recording_qos
+from kinestream.nodes.streamer import STATUS_QOS
+from kinestream_msgs.msg import ReplayStatus
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+LOG_TIMES = ('header', 'receive')
+DEFAULT_EXCLUDE = ['/rosout', '/parameter_events']
+
+
+class Recorder(Node):
+    """Records topics; see the module docstring for its parameters."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('recorder', **kwargs)
+        output = str(self.declare_parameter('output', '').value)
+        topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
+        exclude = self.declare_parameter('exclude', DEFAULT_EXCLUDE).value or []
+        self._compression = str(self.declare_parameter('compression', 'zstd').value)
+        self._chunk_size = int(self.declare_parameter('chunk_size', 1 << 20).value)
+        self._max_size = int(self.declare_parameter('max_bag_size', 0).value)
+        self._max_duration = float(self.declare_parameter('max_bag_duration', 0.0).value)
+        flush_period = float(self.declare_parameter('flush_period', 1.0).value)
+        discovery_period = float(self.declare_parameter('discovery_period', 0.1).value)
+        self._log_time = str(self.declare_parameter('log_time', 'header').value)
+        status_topic = str(self.declare_parameter('finish_on_status', '').value)
+        if not output:
+            msg = 'parameter output: empty; give the bag directory to create'
+            raise KinestreamError(msg)
+        self.output = Path(output)
+        if self.output.exists():
+            msg = (
+                f'parameter output: {self.output} exists already; a recording is never overwritten'
+            )
+            raise KinestreamError(msg)
+        if self._log_time not in LOG_TIMES:
+            msg = f'parameter log_time: {self._log_time!r}, expected one of {", ".join(LOG_TIMES)}'
+            raise KinestreamError(msg)
+        self._wanted = {self.resolve_topic_name(t) for t in topics}
+        self._exclude = {self.resolve_topic_name(t) for t in exclude}
+        self._writer: BagWriter | None = None
+        self._lock = threading.Lock()
+        self._last_stamp = 0
+        self.counts: dict[str, int] = {}
+        self._skipped: set[str] = set()
+        self._target: dict[str, int] | None = None
+        self.done = threading.Event()
+        if status_topic:
+            self.create_subscription(ReplayStatus, status_topic, self._on_status, STATUS_QOS)
+        self.create_timer(flush_period, self.flush)
+        self.create_timer(discovery_period, self.discover)
+        self.discover()
+
+    def discover(self) -> None:
+        """Subscribe to the topics to record that have appeared since the last look."""
+        for name, types in self.get_topic_names_and_types():
+            if name in self.counts or name in self._skipped or not self._records(name):
+                continue
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue
+            if len(types) != 1:
+                self._skip(name, f'published with several types {types}')
+                continue
+            try:
+                message_definition(types[0])
+                message_class(types[0])
+                self._subscribe(name, types[0], publishers)
+            except KinestreamError as err:
+                self._skip(name, str(err))
+
+    def _records(self, name: str) -> bool:
+        if self._wanted:
+            return name in self._wanted
+        return name not in self._exclude
+
+    def _skip(self, name: str, reason: str) -> None:
+        self._skipped.add(name)
+        self.get_logger().error(f'{name}: not recorded: {reason}')
+
+    def _subscribe(self, name: str, type_name: str, publishers: list[Any]) -> None:
+        offered = [p.qos_profile for p in publishers]
+        info = TopicInfo(
+            name=name,
+            type=type_name,
+            offered_qos=tuple(qos_to_dict(q) for q in offered),
+            type_hash=str(publishers[0].topic_type_hash),
+        )
+        with self._lock:
+            if self._writer is None:
+                self._writer = BagWriter(
+                    self.output,
+                    compression=self._compression,
+                    chunk_size=self._chunk_size,
+                    max_file_size=self._max_size,
+                    max_file_duration=round(self._max_duration * 1e9),
+                )
+            self._writer.add_topic(info)
+            self.counts[name] = 0
+        self.create_subscription(
+            message_class(type_name),
+            name,
+            self._callback(name, type_name),
+            recording_qos(offered),
+            raw=True,
+        )
+        self.get_logger().info(f'recording {name} ({type_name})')
+
+    def _callback(self, topic: str, type_name: str) -> Callable[[bytes], None]:
+        stamped = self._log_time == 'header' and has_leading_header(type_name)
+        by_header = self._log_time == 'header'
+
+        def write(data: bytes) -> None:
+            if stamped:
+                self._last_stamp = header_stamp_ns(data)
+            log_time = self._last_stamp if by_header else time.time_ns()
+            with self._lock:
+                if self._writer is None:
+                    return
+                self._writer.write(topic, data, log_time=log_time)
+                self.counts[topic] += 1
+            if self._target is not None:
+                self._check_finished()
+
+        return write
+
+    def _on_status(self, status: ReplayStatus) -> None:
+        if status.state == ReplayStatus.FINISHED:
+            self._target = dict(zip(status.topics, status.message_counts, strict=True))
+            self._check_finished()
+
+    def _check_finished(self) -> None:
+        target = self._target or {}
+        with self._lock:
+            reached = all(
+                self.counts.get(t, -1) >= n for t, n in target.items() if self._records(t)
+            )
+        if reached and not self.done.is_set():
+            self.get_logger().info(f'{self.output}: every message of the replay recorded')
+            self.done.set()
+
+    def flush(self) -> None:
+        """Complete the chunk in progress: it survives a kill of the recorder."""
+        with self._lock:
+            if self._writer is not None:
+                self._writer.flush()
+
+    def close(self) -> Path | None:
+        """Close the bag (metadata.yaml written); the bag directory, None if nothing was recorded."""
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is None:
+            return None
+        path = writer.close()
+        total = sum(self.counts.values())
+        self.get_logger().info(f'{path}: {total} messages on {len(self.counts)} topics')
+        return path
+
+
+def main(args: list[str] | None = None) -> int:
+    """Record until shut down (SIGINT, SIGTERM) or until the replay reports it finished."""
+    rclpy.init(args=args)
+    try:
+        node = Recorder()
+    except KinestreamError as err:
+        print(f'recorder: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not node.done.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""Replay node: a motion capture (C3D, or .trc with a GRF .mot) as topics, on its own timeline.
+
+Parameters: ``file``, ``grf`` (.mot for a .trc), ``rate`` (1.0 real time, 0 as
+fast as the subscribers take it without loss), ``loop``, ``first_frame``,
+``last_frame`` (-1 the end; 0-based indices into the file's frames),
+``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_timeout`` (s),
+``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``exit_on_finish`` (exit once
+the last frame is published and acknowledged).
+
+Topics (see msgs/README.md): ``mocap/markers``, ``mocap/force_plates`` (when
+the capture has plates), ``mocap/analogs`` (when it has analog channels),
+``mocap/markers_viz``, ``mocap/replay_status``. Services: ``~/pause``,
+``~/resume``, ``~/seek``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING, Any
+
+from kinestream.core.capture_files import read_capture
+from kinestream.core.errors import KinestreamError
+from kinestream.core.mocap_messages import (
+    analog_frame,
+    force_plate_frame,
+    marker_frame,
+    markers_view,
+    view_stride,
+)
+from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator, Sequence
+
+    from kinestream.core.capture import Capture
+    from rclpy.publisher import Publisher
+
+
+class CaptureReplay(Node):
+    """Publishes a capture frame by frame; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('mocap_replay', **kwargs)
+        file = str(self.declare_parameter('file', '').value)
+        grf = str(self.declare_parameter('grf', '').value)
+        options = StreamOptions(
+            rate=float(self.declare_parameter('rate', 1.0).value),
+            loop=bool(self.declare_parameter('loop', False).value),
+            first=int(self.declare_parameter('first_frame', 0).value),
+            last=int(self.declare_parameter('last_frame', -1).value),
+            start_paused=bool(self.declare_parameter('start_paused', False).value),
+            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        self._frame_id = str(self.declare_parameter('frame_id', 'lab').value)
+        viz_rate = float(self.declare_parameter('viz_rate', 30.0).value)
+        if not file:
+            msg = 'parameter file: empty; give a .c3d or .trc file'
+            raise KinestreamError(msg)
+        self.capture = read_capture(file, grf=grf or None)
+        qos = data_qos(options.rate)
+        capture = self.capture
+        self._markers = self.create_publisher(MarkerFrame, 'mocap/markers', qos)
+        self._plates = (
+            self.create_publisher(ForcePlateFrame, 'mocap/force_plates', qos)
+            if capture.force_plates is not None
+            else None
+        )
+        self._analogs = (
+            self.create_publisher(AnalogFrame, 'mocap/analogs', qos)
+            if capture.analogs is not None
+            else None
+        )
+        self._stride = view_stride(capture.point_rate, viz_rate)
+        self._viz = (
+            self.create_publisher(MarkerArray, 'mocap/markers_viz', qos) if self._stride else None
+        )
+        publishers: Sequence[Publisher[Any]] = [
+            p for p in (self._markers, self._plates, self._analogs, self._viz) if p is not None
+        ]
+        self.streamer = Streamer(
+            self,
+            source=str(capture.source),
+            times=capture.frame_times.tolist(),
+            emit=self._frame,
+            publishers=publishers,
+            options=options,
+            status_topic='mocap/replay_status',
+        )
+        self.get_logger().info(
+            f'{capture.source}: {capture.n_frames} frames at {capture.point_rate:g} Hz, '
+            f'{len(capture.markers.labels)} markers, '
+            f'{len(capture.force_plates.plates) if capture.force_plates else 0} force plates, '
+            f'{len(capture.analogs.labels) if capture.analogs else 0} analog channels; '
+            f'rate {options.rate:g}'
+        )
+        self.streamer.start()
+
+    def _frame(self, index: int) -> Iterator[tuple[Publisher[Any], bytes]]:
+        capture: Capture = self.capture
+        yield self._markers, marker_frame(capture, index, self._frame_id)
+        if self._plates is not None:
+            yield self._plates, force_plate_frame(capture, index, self._frame_id)
+        if self._analogs is not None:
+            yield self._analogs, analog_frame(capture, index, self._frame_id)
+        if self._viz is not None and index % self._stride == 0:
+            yield self._viz, markers_view(capture, index, self._frame_id)
+
+    def destroy_node(self) -> None:
+        """Stop streaming, then destroy the node."""
+        self.streamer.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the replay node until shut down; 1 on a bad capture file or parameter."""
+    return run_stream_node(CaptureReplay, 'mocap_replay', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""Paced publishing of a recorded timeline, shared by the capture replay and the bag player.
+
+A :class:`Streamer` owns a thread that publishes the steps of a timeline (the
+point frames of a capture, the messages of a bag) when they are due at the
+chosen rate, and the services and status topic that control it:
+
+- ``~/pause`` and ``~/resume`` (std_srvs/Trigger);
+- ``~/seek`` (kinestream_msgs/Seek): the next step to publish;
+- the status topic (kinestream_msgs/ReplayStatus, reliable, transient local,
+  depth 1): on every change of state and once a second.
+
+Data publishers are reliable; at rate 0 they keep every message until all
+subscribers have acknowledged it (KEEP_ALL), and the streamer never runs more
+than ``WINDOW * MAX_WINDOWS`` messages of a topic ahead of the slowest
+subscriber, so that it goes as fast as its subscribers take the messages,
+without loss. At other rates they keep the last 100 (a subscriber that falls
+behind real time misses messages rather than delaying the replay).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from array import array
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol, cast
+
+import rclpy
+from builtin_interfaces.msg import Time
+from kinestream.core.errors import KinestreamError
+from kinestream.core.timeline import Schedule, sec_nanosec
+from kinestream_msgs.msg import ReplayStatus
+from kinestream_msgs.srv import Seek
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, Sequence
+
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+    from rclpy.node import Node
+    from rclpy.publisher import Publisher
+
+STATUS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+#: Flow control at rate 0: every WINDOW messages of a topic, wait up to
+#: WINDOW_WAIT for the subscribers' acknowledgements; after MAX_WINDOWS
+#: windows without them, wait as long as it takes. Acknowledgements come
+#: with the writer's heartbeats, which may lag; KEEP_ALL keeps every
+#: unacknowledged message meanwhile, so nothing is lost.
+WINDOW = 50
+WINDOW_WAIT = Duration(nanoseconds=20_000_000)
+MAX_WINDOWS = 20
+ACK_TIMEOUT = Duration(seconds=1)
+EXIT_ACK_TIMEOUT = 10.0  # s
+STATUS_PERIOD = 1.0  # s
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class StreamOptions:
+    """How a timeline is streamed.
+
+    Attributes:
+        rate: 1.0 real time, 2.0 twice as fast, 0.0 as fast as the subscribers
+            take it without loss.
+        loop: start again at ``first`` after ``last``.
+        first: first step published (index into the timeline).
+        last: last step published, inclusive.
+        start_paused: wait for ``~/resume`` before the first step.
+        wait_for_subscribers: before the first step, wait until every data
+            publisher has this many subscribers (0: do not wait).
+        wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
+
+    """
+
+    rate: float = 1.0
+    loop: bool = False
+    first: int = 0
+    last: int = -1
+    start_paused: bool = False
+    wait_for_subscribers: int = 0
+    wait_timeout: float = 30.0
+
+
+def data_qos(rate: float) -> QoSProfile:
+    """QoS of the data topics of a stream at ``rate``; see the module docstring."""
+    if rate == 0.0:
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE
+    )
+
+
+def step_range(n_steps: int, first: int, last: int) -> tuple[int, int]:
+    """First and last (inclusive) step of a timeline of ``n_steps``; ``last`` -1 is the end."""
+    end = n_steps - 1 if last < 0 else last
+    if not 0 <= first <= end < n_steps:
+        msg = f'first {first} and last {last}: expected 0 <= first <= last < {n_steps} (or last -1)'
+        raise ValueError(msg)
+    return first, end
+
+
+class Streamer:
+    """Publishes the steps of a timeline on a thread of its own.
+
+    Args:
+        node: the node whose services and status topic control the stream.
+        source: what is streamed (a file or bag path), for the status.
+        times: timeline time of every step, s, non-decreasing; shape (n_steps,).
+        emit: the messages of a step, as (publisher, message) pairs.
+        publishers: every data publisher ``emit`` uses.
+        options: rate, loop, range, pause and subscriber wait.
+        status_topic: name of the status topic.
+
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        *,
+        source: str,
+        times: Sequence[float],
+        emit: Callable[[int], Iterable[tuple[Publisher[Any], Any]]],
+        publishers: Sequence[Publisher[Any]],
+        options: StreamOptions,
+        status_topic: str = '~/status',
+    ) -> None:
+        self._node = node
+        self._source = source
+        self._times = times
+        self._emit = emit
+        self._publishers = tuple(publishers)
+        self._options = options
+        self._first, self._last = step_range(len(times), options.first, options.last)
+        self._schedule = Schedule(options.rate)
+        self._topics = [p.topic_name for p in self._publishers]
+        self._counts = dict.fromkeys(self._topics, 0)
+        self._unacked = dict.fromkeys(self._topics, 0)
+        self._wake = threading.Condition()
+        self._state = ReplayStatus.PAUSED if options.start_paused else ReplayStatus.PLAYING
+        self._next = self._first
+        self._seek_to: int | None = None
+        self._frames = 0
+        self._loops = 0
+        self._stopping = False
+        self._finished = threading.Event()
+        self._status = node.create_publisher(ReplayStatus, status_topic, STATUS_QOS)
+        node.create_service(Trigger, '~/pause', self._on_pause)
+        node.create_service(Trigger, '~/resume', self._on_resume)
+        node.create_service(Seek, '~/seek', self._on_seek)
+        node.create_timer(STATUS_PERIOD, self.publish_status)
+        self._thread = threading.Thread(target=self._run, name=f'{node.get_name()}-stream')
+
+    @property
+    def finished(self) -> threading.Event:
+        """Set once the last step is published (never, when looping)."""
+        return self._finished
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages published so far, per topic."""
+        with self._wake:
+            return dict(self._counts)
+
+    def start(self) -> None:
+        """Start the streaming thread."""
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the streaming thread and wait for it."""
+        with self._wake:
+            self._stopping = True
+            self._wake.notify_all()
+        if self._thread.is_alive():
+            self._thread.join()
+
+    def publish_status(self) -> None:
+        """Publish the current status."""
+        with self._wake:
+            status = ReplayStatus(
+                source=self._source,
+                state=self._state,
+                first_frame=self._first,
+                last_frame=self._last,
+                next_frame=self._next,
+                frames_published=self._frames,
+                rate=self._options.rate,
+                loop=self._options.loop,
+                loops_completed=self._loops,
+                topics=list(self._topics),
+                message_counts=array('Q', self._counts.values()),
+            )
+            # stamped on the timeline: the time of the last step published
+            sec, nanosec = sec_nanosec(float(self._times[max(self._next - 1, self._first)]))
+            status.header.stamp = Time(sec=sec, nanosec=nanosec)
+        self._status.publish(status)
+
+    def _set_state(self, state: int) -> None:
+        with self._wake:
+            changed = state != self._state
+            self._state = state
+            self._wake.notify_all()
+        if changed:
+            self.publish_status()
+
+    def _on_pause(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._wake:
+            playing = self._state == ReplayStatus.PLAYING
+        if playing:
+            self._set_state(ReplayStatus.PAUSED)
+        response.success = playing
+        response.message = 'paused' if playing else 'not playing'
+        return response
+
+    def _on_resume(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._wake:
+            paused = self._state == ReplayStatus.PAUSED
+            if paused:
+                self._restart_at(self._next)
+        if paused:
+            self._set_state(ReplayStatus.PLAYING)
+        response.success = paused
+        response.message = 'playing' if paused else 'not paused'
+        return response
+
+    def _on_seek(self, request: Seek.Request, response: Seek.Response) -> Seek.Response:
+        frame = int(request.frame)
+        with self._wake:
+            ok = self._first <= frame <= self._last
+            if ok:
+                self._seek_to = frame
+                if self._state == ReplayStatus.FINISHED:
+                    self._state = ReplayStatus.PAUSED
+                    self._finished.clear()
+                self._next = frame
+                self._wake.notify_all()
+            response.next_frame = self._next
+        response.success = ok
+        response.message = (
+            f'next frame {frame}' if ok else f'frame {frame} outside [{self._first}, {self._last}]'
+        )
+        if ok:
+            self.publish_status()
+        return response
+
+    def _restart_at(self, step: int) -> None:
+        self._schedule.restart(float(self._times[step]), time.monotonic())
+
+    def _wait_for_subscribers(self) -> None:
+        wanted = self._options.wait_for_subscribers
+        if wanted <= 0:
+            return
+        deadline = time.monotonic() + self._options.wait_timeout
+        with self._wake:
+            while not self._stopping:
+                missing = [
+                    p.topic_name for p in self._publishers if p.get_subscription_count() < wanted
+                ]
+                if not missing:
+                    return
+                if time.monotonic() >= deadline:
+                    self._node.get_logger().warning(
+                        f'{", ".join(missing)}: fewer than {wanted} subscribers after '
+                        f'{self._options.wait_timeout} s; publishing anyway'
+                    )
+                    return
+                self._wake.wait(0.01)
+
+    def acknowledged(self, timeout: float) -> bool:
+        """Wait until every subscriber has every message published; False after ``timeout`` s."""
+        deadline = Duration(nanoseconds=round(timeout * 1e9))
+        return all(p.wait_for_all_acked(deadline) for p in self._publishers)
+
+    def _wait_acked(self, publisher: Publisher[Any]) -> None:
+        while not publisher.wait_for_all_acked(ACK_TIMEOUT):
+            with self._wake:
+                if self._stopping:
+                    return
+            self._node.get_logger().info(
+                f'{publisher.topic_name}: waiting for subscribers to acknowledge',
+                throttle_duration_sec=5.0,
+            )
+
+    def _flow_control(self, publisher: Publisher[Any]) -> None:
+        topic = publisher.topic_name
+        self._unacked[topic] += 1
+        if self._unacked[topic] % WINDOW:
+            return
+        if publisher.wait_for_all_acked(WINDOW_WAIT):
+            self._unacked[topic] = 0
+        elif self._unacked[topic] >= WINDOW * MAX_WINDOWS:
+            self._wait_acked(publisher)
+            self._unacked[topic] = 0
+
+    def _publish_step(self, step: int) -> None:
+        published = []
+        for publisher, message in self._emit(step):
+            publisher.publish(message)
+            published.append(publisher)
+        with self._wake:
+            for publisher in published:
+                self._counts[publisher.topic_name] += 1
+        if self._options.rate == 0.0:
+            for publisher in published:
+                self._flow_control(publisher)
+
+    def _next_step(self) -> int | None:
+        """The step to publish once due, after pauses, seeks and loops; None to stop."""
+        with self._wake:
+            while True:
+                if self._stopping:
+                    return None
+                if self._seek_to is not None:
+                    self._next, self._seek_to = self._seek_to, None
+                    self._restart_at(self._next)
+                if self._state != ReplayStatus.PLAYING:
+                    self._wake.wait()
+                    continue
+                if self._next > self._last:
+                    if not self._options.loop:
+                        return None
+                    self._next = self._first
+                    self._loops += 1
+                    self._restart_at(self._next)
+                step = self._next
+                delay = self._schedule.due(float(self._times[step])) - time.monotonic()
+                if delay <= 0.0 or not math.isfinite(delay):
+                    self._next = step + 1
+                    self._frames += 1
+                    return step
+                self._wake.wait(delay)
+
+    def _run(self) -> None:
+        self._wait_for_subscribers()
+        with self._wake:
+            self._restart_at(self._next)
+        self.publish_status()
+        while (step := self._next_step()) is not None:
+            self._publish_step(step)
+            if step == self._last and not self._options.loop:
+                self._finish()
+
+    def _finish(self) -> None:
+        self._set_state(ReplayStatus.FINISHED)
+        self._finished.set()
+
+
+class StreamNode(Protocol):
+    """A node that streams: the replay and the player."""
+
+    streamer: Streamer
+    exit_on_finish: bool
+
+    def get_logger(self) -> RcutilsLogger: ...  # noqa: D102
+    def destroy_node(self) -> None: ...  # noqa: D102
+
+
+def run_stream_node(factory: Callable[[], Node], name: str, args: list[str] | None) -> int:
+    """Spin a streaming node until shut down (or finished, with exit_on_finish); 1 on bad input."""
+    rclpy.init(args=args)
+    try:
+        node = factory()
+    except (KinestreamError, ValueError) as err:
+        print(f'{name}: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    stream = cast('StreamNode', node)
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not (stream.exit_on_finish and stream.streamer.finished.is_set()):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if stream.exit_on_finish and not stream.streamer.acknowledged(EXIT_ACK_TIMEOUT):
+            node.get_logger().warning('exiting before every subscriber acknowledged every message')
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
