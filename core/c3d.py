@@ -8,6 +8,7 @@ plate calibration (FORCE_PLATFORM:TYPE 1 to 4), in the lab frame.
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +34,7 @@ PROCESSORS = {84: 'Intel', 85: 'DEC', 86: 'MIPS (SGI)'}
 BLOCK = 512
 #: Normal force below which a plate is taken as unloaded (centre of pressure undefined), N.
 COP_THRESHOLD = 10.0
+UINT16_MAX = 0xFFFF
 
 
 def processor_type(path: Path) -> str:
@@ -61,6 +63,25 @@ def processor_type(path: Path) -> str:
         msg = f'{path}: truncated C3D file (no parameter section)'
         raise CaptureError(msg)
     return PROCESSORS.get(parameters[3], f'unknown ({parameters[3]})')
+
+
+def announced_frames(path: Path, c3d: Any) -> int | None:  # noqa: ANN401
+    """Number of point frames the file's own header announces, None when it cannot say.
+
+    Read from the raw header (words 4 and 5: first and last frame, 1-based),
+    not from ezc3d's header, which ezc3d shortens to what it could read. A
+    last frame of 65535 means more frames than a 16-bit word holds: then
+    TRIAL:ACTUAL_END_FIELD, when present, says where the data ends.
+    """
+    with path.open('rb') as stream:
+        words = stream.read(10)
+    first, last = struct.unpack_from('<HH', words, 6)
+    if last == UINT16_MAX:
+        end = _parameter(c3d, 'TRIAL', 'ACTUAL_END_FIELD')
+        if end is None or len(end) < 2:  # noqa: PLR2004
+            return None
+        last = int(end[0]) + (int(end[1]) << 16)
+    return int(last) - int(first) + 1
 
 
 def _parameter(c3d: Any, group: str, name: str, default: Any = None) -> Any:  # noqa: ANN401
@@ -201,10 +222,10 @@ def read_c3d(path: Path | str, *, force_plates: bool = True) -> Capture:
         msg = f'{path}: point rate (header / POINT:RATE) is {rate}, not positive'
         raise CaptureError(msg)
     first = int(header['points']['first_frame'])
-    expected = int(header['points']['last_frame']) - first + 1
     markers = _markers(path, c3d)
     n_frames = markers.positions.shape[0]
-    if n_frames != expected:
+    expected = announced_frames(path, c3d)
+    if expected is not None and n_frames != expected:
         msg = (
             f'{path}: truncated C3D file: the header announces {expected} frames '
             f'({first}..{first + expected - 1}) but the data section holds {n_frames}'

@@ -7,7 +7,7 @@ timeline (the file's first frame and rate), never the wall clock.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,17 +30,18 @@ class Markers:
         labels: marker labels, length M, unique.
         positions: (F, M, 3) positions in the lab frame, m; NaN where invalid.
         residuals: (F, M) reconstruction residuals, m; NaN where unknown or invalid.
+        valid: (F, M) true where the marker is reconstructed (all coordinates
+            finite); computed from ``positions``.
 
     """
 
     labels: tuple[str, ...]
     positions: FloatArray
     residuals: FloatArray
+    valid: BoolArray = field(init=False, repr=False)
 
-    @property
-    def valid(self) -> BoolArray:
-        """(F, M) true where the marker is reconstructed (all coordinates finite)."""
-        return np.isfinite(self.positions).all(axis=2)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'valid', np.isfinite(self.positions).all(axis=2))
 
 
 @dataclass(frozen=True, slots=True)

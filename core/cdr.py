@@ -33,6 +33,7 @@ def typestore(*type_names: str) -> Typestore:
     return store
 
 
+@cache
 def message_type(type_name: str) -> type[Any]:
     """The rosbags dataclass of an installed message type."""
     full = _full(type_name)

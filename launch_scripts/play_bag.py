@@ -52,7 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         'wait_for_subscribers': 1 if args.record else 0,
         'exit_on_finish': not args.record and not args.loop,
     }
-    if not args.topics:
+    if args.topics:
+        player['wait_topics'] = args.topics
+    else:
         del player['topics']  # an empty list has no type on the command line
     with NodeProcesses(discovery_range=args.discovery_range) as graph:
         try:

@@ -62,6 +62,9 @@ class BagPlayer(Node):
             loop=bool(self.declare_parameter('loop', False).value),
             start_paused=bool(self.declare_parameter('start_paused', False).value),
             wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_topics=tuple(
+                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
+            ),
             wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
         self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)

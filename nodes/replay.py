@@ -3,7 +3,8 @@
 Parameters: ``file``, ``grf`` (.mot for a .trc), ``rate`` (1.0 real time, 0 as
 fast as the subscribers take it without loss), ``loop``, ``first_frame``,
 ``last_frame`` (-1 the end; 0-based indices into the file's frames),
-``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_timeout`` (s),
+``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_topics`` (the topics
+whose subscribers are waited for; default all), ``wait_timeout`` (s),
 ``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``exit_on_finish`` (exit once
 the last frame is published and acknowledged).
 
@@ -30,6 +31,7 @@ from kinestream.core.mocap_messages import (
 from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
 from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 if TYPE_CHECKING:
@@ -53,6 +55,9 @@ class CaptureReplay(Node):
             last=int(self.declare_parameter('last_frame', -1).value),
             start_paused=bool(self.declare_parameter('start_paused', False).value),
             wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_topics=tuple(
+                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
+            ),
             wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
         self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)

@@ -77,6 +77,7 @@ class StreamOptions:
         start_paused: wait for ``~/resume`` before the first step.
         wait_for_subscribers: before the first step, wait until every data
             publisher has this many subscribers (0: do not wait).
+        wait_topics: the topics whose subscribers are waited for (empty: every data topic).
         wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
 
     """
@@ -87,6 +88,7 @@ class StreamOptions:
     last: int = -1
     start_paused: bool = False
     wait_for_subscribers: int = 0
+    wait_topics: tuple[str, ...] = ()
     wait_timeout: float = 30.0
 
 
@@ -141,6 +143,7 @@ class Streamer:
         self._options = options
         self._first, self._last = step_range(len(times), options.first, options.last)
         self._schedule = Schedule(options.rate)
+        self._wait_topics = {node.resolve_topic_name(t) for t in options.wait_topics}
         self._topics = [p.topic_name for p in self._publishers]
         self._counts = dict.fromkeys(self._topics, 0)
         self._unacked = dict.fromkeys(self._topics, 0)
@@ -262,7 +265,10 @@ class Streamer:
         with self._wake:
             while not self._stopping:
                 missing = [
-                    p.topic_name for p in self._publishers if p.get_subscription_count() < wanted
+                    p.topic_name
+                    for p in self._publishers
+                    if p.get_subscription_count() < wanted
+                    and (not self._wait_topics or p.topic_name in self._wait_topics)
                 ]
                 if not missing:
                     return

@@ -1,0 +1,50 @@
+"""Shared fixtures: the data directory, a private ROS domain, ROS contexts, and deadlines."""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator
+
+# One ROS domain for this test run, set before any node exists; the graph stays on this host.
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100)))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1] / '..' / 'shared' / 'data')).resolve()
+DEMO_C3D = DATA / 'custom' / 'ChgtDirection04.c3d'
+
+
+@pytest.fixture(scope='session')
+def data() -> Path:
+    """The shared data directory (read-only)."""
+    if not DATA.is_dir():
+        pytest.fail(f'{DATA}: shared data directory not found (set KINESTREAM_DATA)')
+    return DATA
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, what: str, poll: float = 0.005) -> None:
+    """Wait until ``condition()`` holds, failing the test after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}')
+        time.sleep(poll)
+
+
+@pytest.fixture
+def ros_context() -> Iterator[object]:
+    """A private rclpy Context, shut down after the test."""
+    import rclpy  # noqa: PLC0415 - core tests run without ROS
+    from rclpy.context import Context  # noqa: PLC0415
+
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
