@@ -33,6 +33,7 @@ from kinestream.core.errors import KinestreamError
 from kinestream.core.timeline import Schedule, sec_nanosec
 from kinestream_msgs.msg import ReplayStatus
 from kinestream_msgs.srv import Seek
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -345,6 +346,14 @@ class Streamer:
                 self._wake.wait(delay)
 
     def _run(self) -> None:
+        try:
+            self._stream()
+        except RCLError:
+            if self._node.context.ok():
+                raise
+            # the context was shut down (SIGINT, SIGTERM) under the streaming thread: stop
+
+    def _stream(self) -> None:
         self._wait_for_subscribers()
         with self._wake:
             self._restart_at(self._next)
@@ -387,7 +396,11 @@ def run_stream_node(factory: Callable[[], Node], name: str, args: list[str] | No
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if stream.exit_on_finish and not stream.streamer.acknowledged(EXIT_ACK_TIMEOUT):
+        if (
+            stream.exit_on_finish
+            and node.context.ok()
+            and not stream.streamer.acknowledged(EXIT_ACK_TIMEOUT)
+        ):
             node.get_logger().warning('exiting before every subscriber acknowledged every message')
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,0 +1,119 @@
+"""The launch scripts as a user runs them: separate node processes, real files, real bags."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+
+from conftest import wait_for
+from expected import check_bag_against_c3d
+from kinestream.core.bag.reader import bag_info, read_messages
+from kinestream.core.bag.recover import recover
+from kinestream.launch.processes import NodeProcesses
+
+ROOT = Path(__file__).parents[2]
+TIMEOUT = 120  # s
+
+
+def launch(script: str, *args: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, str(ROOT / 'launch_scripts' / script), *args],
+        capture_output=True, text=True, timeout=timeout, check=False,
+    )
+
+
+@pytest.fixture(scope='module')
+def demo_bag(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
+    bag = tmp_path_factory.mktemp('demo') / 'bag'
+    result = launch('replay_c3d.py', '--c3d', str(data / 'custom' / 'ChgtDirection04.c3d'), '--rate', '0', '--record', str(bag), '--summary')
+    assert result.returncode == 0, result.stderr
+    assert str(bag) in result.stdout and '/mocap/markers' in result.stdout
+    return bag
+
+
+def test_replay_c3d_records_every_frame_exactly(demo_bag: Path, data: Path) -> None:
+    counts = check_bag_against_c3d(demo_bag, data / 'custom' / 'ChgtDirection04.c3d')
+    assert counts['/mocap/markers'] == 203
+
+
+def test_replay_c3d_longer_file_in_split_bag(tmp_path: Path, data: Path) -> None:
+    bag = tmp_path / 'bag'
+    c3d = data / 'custom' / 'Record_12.c3d'
+    result = launch('replay_c3d.py', '--c3d', str(c3d), '--rate', '0', '--record', str(bag), '--max-bag-size', '1000000')
+    assert result.returncode == 0, result.stderr
+    assert len(bag_info(bag).files) > 1
+    check_bag_against_c3d(bag, c3d)
+
+
+def test_play_bag_rerecorded_holds_the_same_messages(demo_bag: Path, tmp_path: Path) -> None:
+    again = tmp_path / 'again'
+    result = launch('play_bag.py', '--bag', str(demo_bag), '--rate', '0', '--record', str(again))
+    assert result.returncode == 0, result.stderr
+
+    def by_topic(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+        topics: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+        for message in read_messages(bag):
+            topics[message.topic].append((message.log_time, message.data))
+        return topics
+
+    assert by_topic(again) == by_topic(demo_bag)
+
+
+def test_play_bag_topic_filter(demo_bag: Path, tmp_path: Path) -> None:
+    again = tmp_path / 'again'
+    result = launch('play_bag.py', '--bag', str(demo_bag), '--rate', '0', '--topics', '/mocap/markers', '--record', str(again))
+    assert result.returncode == 0, result.stderr
+    assert bag_info(again).message_counts == {'/mocap/markers': 203}
+
+
+@pytest.mark.parametrize(('name', 'reason'), [('nowhere.c3d', 'no such file'), ('c3d/Eb015si.c3d', 'MIPS')])
+def test_replay_c3d_bad_file_fails_fast_and_records_nothing(tmp_path: Path, data: Path, name: str, reason: str) -> None:
+    bag = tmp_path / 'bag'
+    result = launch('replay_c3d.py', '--c3d', str(data / name), '--rate', '0', '--record', str(bag), timeout=30)
+    assert result.returncode != 0
+    assert Path(name).name in result.stderr and reason in result.stderr
+    assert not bag.exists()
+
+
+def test_recorder_killed_keeps_what_it_flushed(tmp_path: Path, data: Path) -> None:
+    bag = tmp_path / 'bag'
+    with NodeProcesses() as graph:
+        recorder = graph.start('recorder', 'recorder', {'output': str(bag), 'flush_period': 0.2, 'chunk_size': 65536})
+        graph.start('replay', 'replay', {'file': str(data / 'custom' / 'Record_12.c3d'), 'rate': 1.0, 'wait_for_subscribers': 1})
+        mcap = bag / 'bag_0.mcap'
+        wait_for(lambda: mcap.exists() and mcap.stat().st_size > 200_000, 30, 'the recorder to write 200 kB')
+        recorder.send_signal(signal.SIGKILL)
+        recorder.wait(10)
+    assert not (bag / 'metadata.yaml').exists()
+    recovery = recover(bag)
+    assert recovery.messages['bag_0.mcap'] > 0
+    frames = defaultdict(list)
+    for message in read_messages(bag):
+        frames[message.topic].append(message.log_time)
+    # each topic is a gapless run from the first frame: nothing lost before the last chunk
+    from kinestream.core.c3d import read_c3d  # noqa: PLC0415
+
+    times = read_c3d(data / 'custom' / 'Record_12.c3d').frame_times
+    markers = frames['/mocap/markers']
+    assert markers == [round(t * 1e9) for t in times[: len(markers)]]
+
+
+def test_replay_c3d_ctrl_c_stops_every_node_and_closes_the_bag(tmp_path: Path, data: Path) -> None:
+    bag = tmp_path / 'bag'
+    launcher = subprocess.Popen(
+        [sys.executable, str(ROOT / 'launch_scripts' / 'replay_c3d.py'), '--c3d', str(data / 'custom' / 'Record_12.c3d'), '--rate', '1', '--record', str(bag)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    mcap = bag / 'bag_0.mcap'
+    wait_for(lambda: mcap.exists() and mcap.stat().st_size > 0, 30, 'the recording to start')
+    launcher.send_signal(signal.SIGINT)
+    assert launcher.wait(30) == 130
+    info = bag_info(bag)  # metadata.yaml written: the recorder closed the bag
+    assert 0 < info.message_counts['/mocap/markers'] < 1367
+    survivors = subprocess.run(['pgrep', '-f', f'output:=.{bag}'], capture_output=True, check=False)
+    assert survivors.stdout == b''

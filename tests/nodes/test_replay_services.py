@@ -1,0 +1,124 @@
+"""Replay control through its real services: start paused, resume, pause, seek; real-time pacing."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from conftest import wait_for
+from kinestream.launch.processes import NodeProcesses
+from kinestream.nodes.replay import CaptureReplay
+from kinestream.nodes.streamer import STATUS_QOS
+from kinestream_msgs.msg import MarkerFrame, ReplayStatus
+from kinestream_msgs.srv import Seek
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+TIMEOUT = 20.0
+
+
+@pytest.fixture
+def graph(ros_context, data: Path):  # noqa: ANN001, ANN201
+    replay = CaptureReplay(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('file', value=str(data / 'custom' / 'ChgtDirection04.c3d')),
+            Parameter('rate', value=1.0),
+            Parameter('start_paused', value=True),
+            Parameter('viz_rate', value=0.0),
+        ],
+    )
+    client = Node('services_test', context=ros_context)
+    frames: list[tuple[float, int]] = []
+    statuses: list[ReplayStatus] = []
+    client.create_subscription(
+        MarkerFrame, '/mocap/markers', lambda m: frames.append((time.monotonic(), m.frame_index)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    client.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
+    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
+    executor.add_node(replay)
+    executor.add_node(client)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    yield replay, client, frames, statuses
+    executor.shutdown()
+    replay.destroy_node()
+    client.destroy_node()
+
+
+def call(client, kind, name: str, request):  # noqa: ANN001, ANN201
+    service = client.create_client(kind, name)
+    assert service.wait_for_service(timeout_sec=TIMEOUT), f'{name} not available'
+    future = service.call_async(request)
+    wait_for(future.done, TIMEOUT, f'{name} to answer')
+    return future.result()
+
+
+def test_replay_services_pause_resume_seek(graph) -> None:  # noqa: ANN001
+    replay, client, frames, statuses = graph
+    wait_for(lambda: statuses and statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'a PAUSED status')
+    assert statuses[-1].frames_published == 0
+    assert call(client, Trigger, '/mocap_replay/resume', Trigger.Request()).success
+    wait_for(lambda: len(frames) >= 20, TIMEOUT, '20 frames after resume')
+    assert call(client, Trigger, '/mocap_replay/pause', Trigger.Request()).success
+    wait_for(lambda: statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'PAUSED after pause')
+    paused_at = statuses[-1].next_frame
+    answer = call(client, Seek, '/mocap_replay/seek', Seek.Request(frame=150))
+    assert answer.success and answer.next_frame == 150
+    refused = call(client, Seek, '/mocap_replay/seek', Seek.Request(frame=5000))
+    assert not refused.success and '5000' in refused.message
+    received = len(frames)
+    assert call(client, Trigger, '/mocap_replay/resume', Trigger.Request()).success
+    wait_for(lambda: statuses[-1].state == ReplayStatus.FINISHED, TIMEOUT, 'FINISHED')
+    published = statuses[-1].message_counts[statuses[-1].topics.index('/mocap/markers')]
+    wait_for(lambda: len(frames) == published, TIMEOUT, 'every published frame')
+    indices = [i for _, i in frames]
+    assert indices[:received] == list(range(received))
+    assert received <= paused_at + 1
+    assert indices[received:] == list(range(150, 203))
+
+
+def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> None:  # noqa: ANN001
+    node = Node('pacing_test', context=ros_context)
+    arrivals: list[float] = []
+    node.create_subscription(
+        MarkerFrame, '/mocap/markers', lambda _: arrivals.append(time.monotonic()),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    executor = EventsExecutor(context=ros_context)  # delivers each message as it comes
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    replay = {
+        'file': str(data / 'custom' / 'ChgtDirection04.c3d'), 'rate': 1.0,
+        'wait_for_subscribers': 1, 'wait_topics': ['/mocap/markers'],
+    }
+    try:
+        with NodeProcesses() as graph:
+            graph.start('replay', 'replay', replay)
+            wait_for(lambda: len(arrivals) == 203, TIMEOUT, 'every frame')
+    finally:
+        stop.set()
+        spinner.join()
+        node.destroy_node()
+    intervals = np.diff(arrivals)
+    # frames arrive one capture period (5 ms at 200 Hz) apart, and the replay is never ahead
+    assert np.median(intervals) == pytest.approx(1 / 200, rel=0.1)
+    assert arrivals[-1] - arrivals[0] > 0.9 * 202 / 200
