@@ -57,8 +57,8 @@ STATUS_QOS = QoSProfile(
 #: windows without them, wait as long as it takes. Acknowledgements come
 #: with the writer's heartbeats, which may lag; KEEP_ALL keeps every
 #: unacknowledged message meanwhile, so nothing is lost.
-WINDOW = 50
-WINDOW_WAIT = Duration(nanoseconds=20_000_000)
+WINDOW = 100
+WINDOW_WAIT = Duration(nanoseconds=1_000_000)
 MAX_WINDOWS = 20
 ACK_TIMEOUT = Duration(seconds=1)
 EXIT_ACK_TIMEOUT = 10.0  # s

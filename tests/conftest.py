@@ -14,10 +14,14 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
 
 # One ROS domain for this test run, set before any node exists; the graph stays on this host.
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100)))
+os.environ.setdefault(
+    'ROS_DOMAIN_ID', str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100))
+)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1] / '..' / 'shared' / 'data')).resolve()
+DATA = Path(
+    os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1] / '..' / 'shared' / 'data')
+).resolve()
 DEMO_C3D = DATA / 'custom' / 'ChgtDirection04.c3d'
 
 

@@ -67,8 +67,12 @@ def check_bag_against_c3d(bag: Path, c3d: Path) -> dict[str, int]:
                 frames.setdefault(topic, []).append(i)
                 stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
                 assert abs(stamp - direct.times[i]) < 1e-9, f'{topic} frame {i}: stamp {stamp}'
-                np.testing.assert_allclose(message.positions.reshape(-1, 3), direct.markers[i], rtol=1e-12)
-                np.testing.assert_array_equal(message.valid, ~np.isnan(direct.markers[i]).any(axis=1))
+                np.testing.assert_allclose(
+                    message.positions.reshape(-1, 3), direct.markers[i], rtol=1e-12
+                )
+                np.testing.assert_array_equal(
+                    message.valid, ~np.isnan(direct.markers[i]).any(axis=1)
+                )
             elif topic == '/mocap/analogs':
                 i = message.frame_index
                 frames.setdefault(topic, []).append(i)

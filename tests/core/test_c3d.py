@@ -8,15 +8,23 @@ from pathlib import Path
 import ezc3d
 import numpy as np
 import pytest
-
 from kinestream.core.c3d import read_c3d
 from kinestream.core.capture_files import read_capture
 from kinestream.core.errors import CaptureError
 
 READABLE = [
-    'c3d/Eb015pi.c3d', 'c3d/Eb015vi.c3d', 'c3d/FP_Type1.c3d', 'c3d/FP_Type3.c3d', 'c3d/Gait.c3d',
-    'c3d/PiG_Motion-FlatFoot-Full.c3d', 'c3d/Qualisys.c3d', 'c3d/TYPE-2.C3D', 'c3d/TYPE-4.C3D',
-    'c3d/read_NOTworking2.c3d', 'custom/ChgtDirection04.c3d', 'custom/JOTH_Fin_125HzModif.c3d',
+    'c3d/Eb015pi.c3d',
+    'c3d/Eb015vi.c3d',
+    'c3d/FP_Type1.c3d',
+    'c3d/FP_Type3.c3d',
+    'c3d/Gait.c3d',
+    'c3d/PiG_Motion-FlatFoot-Full.c3d',
+    'c3d/Qualisys.c3d',
+    'c3d/TYPE-2.C3D',
+    'c3d/TYPE-4.C3D',
+    'c3d/read_NOTworking2.c3d',
+    'custom/ChgtDirection04.c3d',
+    'custom/JOTH_Fin_125HzModif.c3d',
     'custom/Record_12.c3d',
 ]
 TO_METRES = {'mm': 1e-3, 'cm': 1e-2, 'm': 1.0}
@@ -49,13 +57,23 @@ def test_c3d_matches_direct_ezc3d_read(data: Path, name: str) -> None:
         assert capture.analogs.values.shape == analogs.T.shape
         per_frame = analogs.shape[1] // n_frames
         assert capture.analogs.sampling.frame(1) == slice(per_frame, 2 * per_frame)
-    for plate, platform in zip(capture.force_plates.plates if capture.force_plates else (), c3d['data']['platform'], strict=True):
+    for plate, platform in zip(
+        capture.force_plates.plates if capture.force_plates else (),
+        c3d['data']['platform'],
+        strict=True,
+    ):
         scale = TO_METRES[platform['unit_position']]
         np.testing.assert_allclose(plate.force, platform['force'].T, rtol=1e-12)
         np.testing.assert_allclose(plate.moment, platform['moment'].T * scale, rtol=1e-12)
         loaded = plate.cop_valid
-        np.testing.assert_allclose(plate.center_of_pressure[loaded], platform['center_of_pressure'].T[loaded] * scale, rtol=1e-12)
-        np.testing.assert_allclose(plate.free_moment[loaded], platform['Tz'].T[loaded] * scale, rtol=1e-12)
+        np.testing.assert_allclose(
+            plate.center_of_pressure[loaded],
+            platform['center_of_pressure'].T[loaded] * scale,
+            rtol=1e-12,
+        )
+        np.testing.assert_allclose(
+            plate.free_moment[loaded], platform['Tz'].T[loaded] * scale, rtol=1e-12
+        )
         assert np.isnan(plate.center_of_pressure[~loaded]).all()
 
 

@@ -9,7 +9,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
-
 from conftest import wait_for
 from expected import check_bag_against_c3d
 from kinestream.core.bag.reader import bag_info, read_messages
@@ -23,14 +22,26 @@ TIMEOUT = 120  # s
 def launch(script: str, *args: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, str(ROOT / 'launch_scripts' / script), *args],
-        capture_output=True, text=True, timeout=timeout, check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
     )
 
 
 @pytest.fixture(scope='module')
 def demo_bag(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
     bag = tmp_path_factory.mktemp('demo') / 'bag'
-    result = launch('replay_c3d.py', '--c3d', str(data / 'custom' / 'ChgtDirection04.c3d'), '--rate', '0', '--record', str(bag), '--summary')
+    result = launch(
+        'replay_c3d.py',
+        '--c3d',
+        str(data / 'custom' / 'ChgtDirection04.c3d'),
+        '--rate',
+        '0',
+        '--record',
+        str(bag),
+        '--summary',
+    )
     assert result.returncode == 0, result.stderr
     assert str(bag) in result.stdout and '/mocap/markers' in result.stdout
     return bag
@@ -44,7 +55,17 @@ def test_replay_c3d_records_every_frame_exactly(demo_bag: Path, data: Path) -> N
 def test_replay_c3d_longer_file_in_split_bag(tmp_path: Path, data: Path) -> None:
     bag = tmp_path / 'bag'
     c3d = data / 'custom' / 'Record_12.c3d'
-    result = launch('replay_c3d.py', '--c3d', str(c3d), '--rate', '0', '--record', str(bag), '--max-bag-size', '1000000')
+    result = launch(
+        'replay_c3d.py',
+        '--c3d',
+        str(c3d),
+        '--rate',
+        '0',
+        '--record',
+        str(bag),
+        '--max-bag-size',
+        '1000000',
+    )
     assert result.returncode == 0, result.stderr
     assert len(bag_info(bag).files) > 1
     check_bag_against_c3d(bag, c3d)
@@ -55,10 +76,13 @@ def test_play_bag_rerecorded_holds_the_same_messages(demo_bag: Path, tmp_path: P
     result = launch('play_bag.py', '--bag', str(demo_bag), '--rate', '0', '--record', str(again))
     assert result.returncode == 0, result.stderr
 
-    def by_topic(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-        topics: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    def by_topic(bag: Path) -> dict[str, list[tuple[int | None, bytes]]]:
+        # log time is the header stamp; a headerless message (MarkerArray) takes the
+        # last stamp seen on any topic, which depends on arrival order: not compared
+        topics: dict[str, list[tuple[int | None, bytes]]] = defaultdict(list)
         for message in read_messages(bag):
-            topics[message.topic].append((message.log_time, message.data))
+            stamped = message.topic != '/mocap/markers_viz'
+            topics[message.topic].append((message.log_time if stamped else None, message.data))
         return topics
 
     assert by_topic(again) == by_topic(demo_bag)
@@ -66,15 +90,31 @@ def test_play_bag_rerecorded_holds_the_same_messages(demo_bag: Path, tmp_path: P
 
 def test_play_bag_topic_filter(demo_bag: Path, tmp_path: Path) -> None:
     again = tmp_path / 'again'
-    result = launch('play_bag.py', '--bag', str(demo_bag), '--rate', '0', '--topics', '/mocap/markers', '--record', str(again))
+    result = launch(
+        'play_bag.py',
+        '--bag',
+        str(demo_bag),
+        '--rate',
+        '0',
+        '--topics',
+        '/mocap/markers',
+        '--record',
+        str(again),
+    )
     assert result.returncode == 0, result.stderr
     assert bag_info(again).message_counts == {'/mocap/markers': 203}
 
 
-@pytest.mark.parametrize(('name', 'reason'), [('nowhere.c3d', 'no such file'), ('c3d/Eb015si.c3d', 'MIPS')])
-def test_replay_c3d_bad_file_fails_fast_and_records_nothing(tmp_path: Path, data: Path, name: str, reason: str) -> None:
+@pytest.mark.parametrize(
+    ('name', 'reason'), [('nowhere.c3d', 'no such file'), ('c3d/Eb015si.c3d', 'MIPS')]
+)
+def test_replay_c3d_bad_file_fails_fast_and_records_nothing(
+    tmp_path: Path, data: Path, name: str, reason: str
+) -> None:
     bag = tmp_path / 'bag'
-    result = launch('replay_c3d.py', '--c3d', str(data / name), '--rate', '0', '--record', str(bag), timeout=30)
+    result = launch(
+        'replay_c3d.py', '--c3d', str(data / name), '--rate', '0', '--record', str(bag), timeout=30
+    )
     assert result.returncode != 0
     assert Path(name).name in result.stderr and reason in result.stderr
     assert not bag.exists()
@@ -83,10 +123,24 @@ def test_replay_c3d_bad_file_fails_fast_and_records_nothing(tmp_path: Path, data
 def test_recorder_killed_keeps_what_it_flushed(tmp_path: Path, data: Path) -> None:
     bag = tmp_path / 'bag'
     with NodeProcesses() as graph:
-        recorder = graph.start('recorder', 'recorder', {'output': str(bag), 'flush_period': 0.2, 'chunk_size': 65536})
-        graph.start('replay', 'replay', {'file': str(data / 'custom' / 'Record_12.c3d'), 'rate': 1.0, 'wait_for_subscribers': 1})
+        recorder = graph.start(
+            'recorder', 'recorder', {'output': str(bag), 'flush_period': 0.2, 'chunk_size': 65536}
+        )
+        graph.start(
+            'replay',
+            'replay',
+            {
+                'file': str(data / 'custom' / 'Record_12.c3d'),
+                'rate': 1.0,
+                'wait_for_subscribers': 1,
+            },
+        )
         mcap = bag / 'bag_0.mcap'
-        wait_for(lambda: mcap.exists() and mcap.stat().st_size > 200_000, 30, 'the recorder to write 200 kB')
+        wait_for(
+            lambda: mcap.exists() and mcap.stat().st_size > 200_000,
+            30,
+            'the recorder to write 200 kB',
+        )
         recorder.send_signal(signal.SIGKILL)
         recorder.wait(10)
     assert not (bag / 'metadata.yaml').exists()
@@ -106,11 +160,21 @@ def test_recorder_killed_keeps_what_it_flushed(tmp_path: Path, data: Path) -> No
 def test_replay_c3d_ctrl_c_stops_every_node_and_closes_the_bag(tmp_path: Path, data: Path) -> None:
     bag = tmp_path / 'bag'
     launcher = subprocess.Popen(
-        [sys.executable, str(ROOT / 'launch_scripts' / 'replay_c3d.py'), '--c3d', str(data / 'custom' / 'Record_12.c3d'), '--rate', '1', '--record', str(bag)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [
+            sys.executable,
+            str(ROOT / 'launch_scripts' / 'replay_c3d.py'),
+            '--c3d',
+            str(data / 'custom' / 'Record_12.c3d'),
+            '--rate',
+            '1',
+            '--record',
+            str(bag),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     mcap = bag / 'bag_0.mcap'
-    wait_for(lambda: mcap.exists() and mcap.stat().st_size > 0, 30, 'the recording to start')
+    wait_for(lambda: mcap.exists() and mcap.stat().st_size > 100_000, 30, 'the recording to start')
     launcher.send_signal(signal.SIGINT)
     assert launcher.wait(30) == 130
     info = bag_info(bag)  # metadata.yaml written: the recorder closed the bag

@@ -6,13 +6,12 @@ import threading
 from typing import TYPE_CHECKING
 
 import pytest
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
-
 from expected import check_bag_against_c3d
 from kinestream.core.bag.reader import bag_info
 from kinestream.nodes.recorder import Recorder
 from kinestream.nodes.replay import CaptureReplay
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -20,7 +19,9 @@ if TYPE_CHECKING:
 TIMEOUT = 60.0  # s
 
 
-def run_graph(context, bag: Path, replay: dict[str, object], recorder: dict[str, object] | None = None) -> Recorder:  # noqa: ANN001
+def run_graph(
+    context, bag: Path, replay: dict[str, object], recorder: dict[str, object] | None = None
+) -> Recorder:
     rec = Recorder(
         context=context,
         parameter_overrides=[
@@ -51,17 +52,26 @@ def run_graph(context, bag: Path, replay: dict[str, object], recorder: dict[str,
 
 
 @pytest.mark.parametrize('name', ['custom/ChgtDirection04.c3d', 'c3d/Gait.c3d', 'c3d/FP_Type1.c3d'])
-def test_graph_in_process_records_every_frame_exactly(ros_context, data: Path, tmp_path: Path, name: str) -> None:  # noqa: ANN001
+def test_graph_in_process_records_every_frame_exactly(
+    ros_context, data: Path, tmp_path: Path, name: str
+) -> None:
     bag = tmp_path / 'bag'
     c3d = data / name
     run_graph(ros_context, bag, {'file': str(c3d), 'rate': 0.0})
     counts = check_bag_against_c3d(bag, c3d)
     info = bag_info(bag)
     assert counts == info.message_counts
-    assert set(counts) >= {'/mocap/markers', '/mocap/force_plates', '/mocap/analogs', '/mocap/markers_viz'}
+    assert set(counts) >= {
+        '/mocap/markers',
+        '/mocap/force_plates',
+        '/mocap/analogs',
+        '/mocap/markers_viz',
+    }
 
 
-def test_graph_in_process_without_plates_has_no_plate_topic(ros_context, data: Path, tmp_path: Path) -> None:  # noqa: ANN001
+def test_graph_in_process_without_plates_has_no_plate_topic(
+    ros_context, data: Path, tmp_path: Path
+) -> None:
     bag = tmp_path / 'bag'
     c3d = data / 'custom' / 'JOTH_Fin_125HzModif.c3d'
     run_graph(ros_context, bag, {'file': str(c3d), 'rate': 0.0})
@@ -70,10 +80,21 @@ def test_graph_in_process_without_plates_has_no_plate_topic(ros_context, data: P
     assert '/mocap/analogs' not in counts
 
 
-def test_graph_in_process_frame_range(ros_context, data: Path, tmp_path: Path) -> None:  # noqa: ANN001
+def test_graph_in_process_frame_range(ros_context, data: Path, tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     c3d = data / 'custom' / 'ChgtDirection04.c3d'
-    run_graph(ros_context, bag, {'file': str(c3d), 'rate': 0.0, 'first_frame': 50, 'last_frame': 99, 'wait_topics': ['/mocap/markers']}, {'topics': ['/mocap/markers']})
+    run_graph(
+        ros_context,
+        bag,
+        {
+            'file': str(c3d),
+            'rate': 0.0,
+            'first_frame': 50,
+            'last_frame': 99,
+            'wait_topics': ['/mocap/markers'],
+        },
+        {'topics': ['/mocap/markers']},
+    )
     from rosbags.highlevel import AnyReader  # noqa: PLC0415
     from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 

@@ -8,19 +8,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_srvs.srv import Trigger
-
 from conftest import wait_for
 from kinestream.launch.processes import NodeProcesses
 from kinestream.nodes.replay import CaptureReplay
 from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import MarkerFrame, ReplayStatus
 from kinestream_msgs.srv import Seek
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -29,7 +28,7 @@ TIMEOUT = 20.0
 
 
 @pytest.fixture
-def graph(ros_context, data: Path):  # noqa: ANN001, ANN201
+def graph(ros_context, data: Path):
     replay = CaptureReplay(
         context=ros_context,
         parameter_overrides=[
@@ -43,7 +42,9 @@ def graph(ros_context, data: Path):  # noqa: ANN001, ANN201
     frames: list[tuple[float, int]] = []
     statuses: list[ReplayStatus] = []
     client.create_subscription(
-        MarkerFrame, '/mocap/markers', lambda m: frames.append((time.monotonic(), m.frame_index)),
+        MarkerFrame,
+        '/mocap/markers',
+        lambda m: frames.append((time.monotonic(), m.frame_index)),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
     client.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
@@ -57,7 +58,7 @@ def graph(ros_context, data: Path):  # noqa: ANN001, ANN201
     client.destroy_node()
 
 
-def call(client, kind, name: str, request):  # noqa: ANN001, ANN201
+def call(client, kind, name: str, request):
     service = client.create_client(kind, name)
     assert service.wait_for_service(timeout_sec=TIMEOUT), f'{name} not available'
     future = service.call_async(request)
@@ -65,9 +66,11 @@ def call(client, kind, name: str, request):  # noqa: ANN001, ANN201
     return future.result()
 
 
-def test_replay_services_pause_resume_seek(graph) -> None:  # noqa: ANN001
+def test_replay_services_pause_resume_seek(graph) -> None:
     replay, client, frames, statuses = graph
-    wait_for(lambda: statuses and statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'a PAUSED status')
+    wait_for(
+        lambda: statuses and statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'a PAUSED status'
+    )
     assert statuses[-1].frames_published == 0
     assert call(client, Trigger, '/mocap_replay/resume', Trigger.Request()).success
     wait_for(lambda: len(frames) >= 20, TIMEOUT, '20 frames after resume')
@@ -89,11 +92,13 @@ def test_replay_services_pause_resume_seek(graph) -> None:  # noqa: ANN001
     assert indices[received:] == list(range(150, 203))
 
 
-def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> None:  # noqa: ANN001
+def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> None:
     node = Node('pacing_test', context=ros_context)
     arrivals: list[float] = []
     node.create_subscription(
-        MarkerFrame, '/mocap/markers', lambda _: arrivals.append(time.monotonic()),
+        MarkerFrame,
+        '/mocap/markers',
+        lambda _: arrivals.append(time.monotonic()),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
     executor = EventsExecutor(context=ros_context)  # delivers each message as it comes
@@ -107,8 +112,10 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     replay = {
-        'file': str(data / 'custom' / 'ChgtDirection04.c3d'), 'rate': 1.0,
-        'wait_for_subscribers': 1, 'wait_topics': ['/mocap/markers'],
+        'file': str(data / 'custom' / 'ChgtDirection04.c3d'),
+        'rate': 1.0,
+        'wait_for_subscribers': 1,
+        'wait_topics': ['/mocap/markers'],
     }
     try:
         with NodeProcesses() as graph:

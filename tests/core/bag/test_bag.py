@@ -11,11 +11,6 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
-
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
@@ -24,6 +19,11 @@ from kinestream.core.c3d import read_c3d
 from kinestream.core.errors import BagError
 from kinestream.core.mocap_messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
 from kinestream.core.timeline import to_ns
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
 
 class Decoded(NamedTuple):
     schema: object
@@ -32,9 +32,15 @@ class Decoded(NamedTuple):
 
 
 QOS = {
-    'history': 'keep_last', 'depth': 100, 'reliability': 'reliable', 'durability': 'volatile',
-    'deadline': {'sec': 0, 'nsec': 0}, 'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 'automatic',
-    'liveliness_lease_duration': {'sec': 0, 'nsec': 0}, 'avoid_ros_namespace_conventions': False,
+    'history': 'keep_last',
+    'depth': 100,
+    'reliability': 'reliable',
+    'durability': 'volatile',
+    'deadline': {'sec': 0, 'nsec': 0},
+    'lifespan': {'sec': 0, 'nsec': 0},
+    'liveliness': 'automatic',
+    'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
+    'avoid_ros_namespace_conventions': False,
 }
 
 
@@ -49,11 +55,11 @@ def ros2_messages(file: Path) -> list:
 
 
 @pytest.fixture(scope='module')
-def capture(data: Path):  # noqa: ANN201
+def capture(data: Path):
     return read_c3d(data / 'custom' / 'ChgtDirection04.c3d')
 
 
-def record(path: Path, capture, **options) -> None:  # noqa: ANN001, ANN003
+def record(path: Path, capture, **options) -> None:
     with BagWriter(path, **options) as writer:
         writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
         writer.add_topic(TopicInfo('/mocap/analogs', ANALOG_FRAME, (QOS,)))
@@ -63,7 +69,7 @@ def record(path: Path, capture, **options) -> None:  # noqa: ANN001, ANN003
             writer.write('/mocap/analogs', analog_frame(capture, i, 'lab'), log_time=stamp)
 
 
-def test_bag_round_trip_rosbags_decodes_every_message(tmp_path: Path, capture) -> None:  # noqa: ANN001
+def test_bag_round_trip_rosbags_decodes_every_message(tmp_path: Path, capture) -> None:
     bag = tmp_path / 'bag'
     record(bag, capture)
     frames = []
@@ -79,7 +85,7 @@ def test_bag_round_trip_rosbags_decodes_every_message(tmp_path: Path, capture) -
     assert frames == list(range(capture.n_frames))
 
 
-def test_bag_round_trip_mcap_ros2_decodes_every_message(tmp_path: Path, capture) -> None:  # noqa: ANN001
+def test_bag_round_trip_mcap_ros2_decodes_every_message(tmp_path: Path, capture) -> None:
     bag = tmp_path / 'bag'
     record(bag, capture)
     info = bag_info(bag)
@@ -98,14 +104,14 @@ def test_bag_round_trip_mcap_ros2_decodes_every_message(tmp_path: Path, capture)
     assert info.message_counts == counts
 
 
-def test_bag_writer_never_overwrites(tmp_path: Path, capture) -> None:  # noqa: ANN001
+def test_bag_writer_never_overwrites(tmp_path: Path, capture) -> None:
     bag = tmp_path / 'bag'
     record(bag, capture)
     with pytest.raises(BagError, match='never overwritten'):
         record(bag, capture)
 
 
-def test_bag_split_by_size_keeps_every_message_in_order(tmp_path: Path, capture) -> None:  # noqa: ANN001
+def test_bag_split_by_size_keeps_every_message_in_order(tmp_path: Path, capture) -> None:
     bag = tmp_path / 'bag'
     record(bag, capture, max_file_size=100_000, chunk_size=20_000)
     info = bag_info(bag)
@@ -118,7 +124,7 @@ def test_bag_split_by_size_keeps_every_message_in_order(tmp_path: Path, capture)
         assert sum(1 for _ in reader.messages()) == 2 * capture.n_frames
 
 
-def test_bag_split_by_duration(tmp_path: Path, capture) -> None:  # noqa: ANN001
+def test_bag_split_by_duration(tmp_path: Path, capture) -> None:
     bag = tmp_path / 'bag'
     record(bag, capture, max_file_duration=250_000_000)
     info = bag_info(bag)
@@ -142,11 +148,20 @@ os.kill(os.getpid(), signal.SIGKILL)
 """
 
 
-def test_bag_recover_after_kill_keeps_every_completed_chunk(tmp_path: Path, data: Path, capture) -> None:  # noqa: ANN001
+def test_bag_recover_after_kill_keeps_every_completed_chunk(
+    tmp_path: Path, data: Path, capture
+) -> None:
     bag = tmp_path / 'killed'
     result = subprocess.run(
-        [sys.executable, '-c', WRITE_AND_DIE, str(data / 'custom' / 'ChgtDirection04.c3d'), str(bag)],
-        check=False, timeout=60,
+        [
+            sys.executable,
+            '-c',
+            WRITE_AND_DIE,
+            str(data / 'custom' / 'ChgtDirection04.c3d'),
+            str(bag),
+        ],
+        check=False,
+        timeout=60,
     )
     assert result.returncode == -signal.SIGKILL
     assert not (bag / 'metadata.yaml').exists()
