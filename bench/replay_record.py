@@ -26,7 +26,7 @@ from kinestream.launch.processes import NodeProcesses
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data'))
 C3D = DATA / 'custom' / 'ChgtDirection04.c3d'
-RUNS = 5
+RUNS = 9
 BARE_REPEAT = 5  # the bare pair sends the capture this many times over
 
 BARE_PUBLISHER = """
@@ -61,9 +61,9 @@ time.sleep(5)
 """
 
 
-def graph_run(workdir: Path, index: int) -> tuple[float, int, int]:
+def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[float, int, int]:
     """One replay + recorder run: frames per second, frames expected, messages dropped."""
-    bag = workdir / f'graph_{index}'
+    bag = workdir / f'graph_{index}_{preload_mb:g}'
     with NodeProcesses() as graph:
         graph.start(
             'recorder',
@@ -74,7 +74,16 @@ def graph_run(workdir: Path, index: int) -> tuple[float, int, int]:
                 'log_time': 'receive',
             },
         )
-        graph.start('replay', 'replay', {'file': str(C3D), 'rate': 0.0, 'wait_for_subscribers': 1})
+        graph.start(
+            'replay',
+            'replay',
+            {
+                'file': str(C3D),
+                'rate': 0.0,
+                'wait_for_subscribers': 1,
+                'preload_mb': preload_mb,
+            },
+        )
         code = graph.finish(main='recorder')
     if code:
         msg = f'graph run {index} failed with exit code {code}'
@@ -140,8 +149,10 @@ def main() -> int:
     rate = capture.point_rate
     with tempfile.TemporaryDirectory() as tmp:
         runs = [graph_run(Path(tmp), i) for i in range(RUNS)]
+        lazy = [graph_run(Path(tmp), i, preload_mb=0.0) for i in range(RUNS)]
     fps = statistics.median(r[0] for r in runs)
-    dropped = sum(r[2] for r in runs)
+    lazy_fps = statistics.median(r[0] for r in lazy)
+    dropped = sum(r[2] for r in runs + lazy)
     bare = statistics.median(bare_run() for _ in range(3))
     print(
         f'{C3D.name}: {capture.n_frames} frames at {rate:g} Hz, {len(capture.markers.labels)} markers, '
@@ -152,7 +163,11 @@ def main() -> int:
         f'graph (replay -> recorder, rate 0): {fps:8.0f} frames/s  = {fps / rate:5.1f} x real time '
         f'(median of {RUNS}; runs {", ".join(f"{r[0]:.0f}" for r in runs)})'
     )
-    print(f'dropped messages: {dropped} of {3 * capture.n_frames * RUNS}')
+    print(
+        f'  frames serialized while streaming (captures over preload_mb): {lazy_fps:8.0f} frames/s'
+        f'  = {lazy_fps / rate:5.1f} x real time'
+    )
+    print(f'dropped messages: {dropped} of {3 * capture.n_frames * 2 * RUNS}')
     print(f'bare rclpy pair, same messages: {bare:8.0f} frames/s  = {bare / rate:5.1f} x real time')
     print(f'graph / bare ceiling: {fps / bare:.2f}')
     print(

@@ -5,7 +5,8 @@ fast as the subscribers take it without loss), ``loop``, ``first_frame``,
 ``last_frame`` (-1 the end; 0-based indices into the file's frames),
 ``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_topics`` (the topics
 whose subscribers are waited for; default all), ``wait_timeout`` (s),
-``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``exit_on_finish`` (exit once
+``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``preload_mb`` (serialize
+every frame at load when they fit in this many MB), ``exit_on_finish`` (exit once
 the last frame is published and acknowledged).
 
 Topics (see msgs/README.md): ``mocap/markers``, ``mocap/force_plates`` (when
@@ -28,14 +29,20 @@ from kinestream.core.mocap_messages import (
     markers_view,
     view_stride,
 )
-from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from kinestream.nodes.streamer import (
+    Streamer,
+    StreamOptions,
+    data_qos,
+    run_stream_node,
+    step_range,
+)
 from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator, Sequence
+    from collections.abc import Iterable, Iterator, Sequence
 
     from kinestream.core.capture import Capture
     from rclpy.publisher import Publisher
@@ -63,6 +70,7 @@ class CaptureReplay(Node):
         self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
         self._frame_id = str(self.declare_parameter('frame_id', 'lab').value)
         viz_rate = float(self.declare_parameter('viz_rate', 30.0).value)
+        preload = float(self.declare_parameter('preload_mb', 256.0).value) * 1e6
         if not file:
             msg = 'parameter file: empty; give a .c3d or .trc file'
             raise KinestreamError(msg)
@@ -87,11 +95,12 @@ class CaptureReplay(Node):
         publishers: Sequence[Publisher[Any]] = [
             p for p in (self._markers, self._plates, self._analogs, self._viz) if p is not None
         ]
+        self._preloaded = self._preload(options.first, options.last, preload)
         self.streamer = Streamer(
             self,
             source=str(capture.source),
             times=capture.frame_times.tolist(),
-            emit=self._frame,
+            emit=self._emit,
             publishers=publishers,
             options=options,
             status_topic='mocap/replay_status',
@@ -101,9 +110,29 @@ class CaptureReplay(Node):
             f'{len(capture.markers.labels)} markers, '
             f'{len(capture.force_plates.plates) if capture.force_plates else 0} force plates, '
             f'{len(capture.analogs.labels) if capture.analogs else 0} analog channels; '
-            f'rate {options.rate:g}'
+            f'rate {options.rate:g}; '
+            f'{"pre-serialized" if self._preloaded else "serialized while streaming"}'
         )
         self.streamer.start()
+
+    def _preload(
+        self, first: int, last: int, budget: float
+    ) -> dict[int, list[tuple[Publisher[Any], bytes]]]:
+        """Serialize the frames to replay now if they fit in ``budget`` bytes, else none.
+
+        Messages are immutable, so serializing them once at load lets a rate-0
+        replay publish at the rate of the middleware. Either way one frame is
+        serialized here, so that message types are parsed before streaming.
+        """
+        first, end = step_range(self.capture.n_frames, first, last)
+        sample = list(self._frame(first))
+        size = sum(len(data) for _, data in sample) * (end - first + 1)
+        if size > budget:
+            return {}
+        return {i: list(self._frame(i)) for i in range(first, end + 1)}
+
+    def _emit(self, index: int) -> Iterable[tuple[Publisher[Any], bytes]]:
+        return self._preloaded.get(index) or self._frame(index)
 
     def _frame(self, index: int) -> Iterator[tuple[Publisher[Any], bytes]]:
         capture: Capture = self.capture
