@@ -18,7 +18,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 if TYPE_CHECKING:
@@ -129,3 +129,35 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
     # frames arrive one capture period (5 ms at 200 Hz) apart, and the replay is never ahead
     assert np.median(intervals) == pytest.approx(1 / 200, rel=0.1)
     assert arrivals[-1] - arrivals[0] > 0.9 * 202 / 200
+
+
+def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) -> None:  # noqa: ANN001
+    replay = CaptureReplay(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('file', value=str(data / 'custom' / 'ChgtDirection04.c3d')),
+            Parameter('rate', value=0.0),
+            Parameter('loop', value=True),
+            Parameter('first_frame', value=20),
+            Parameter('last_frame', value=29),
+            Parameter('wait_for_subscribers', value=1),
+            Parameter('wait_topics', value=['/mocap/markers']),
+        ],
+    )
+    node = Node('loop_test', context=ros_context)
+    frames: list[int] = []
+    node.create_subscription(
+        MarkerFrame, '/mocap/markers', lambda m: frames.append(m.frame_index),
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
+    executor.add_node(replay)
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    try:
+        wait_for(lambda: len(frames) >= 35, TIMEOUT, '3.5 loops of 10 frames')
+    finally:
+        executor.shutdown()
+        replay.destroy_node()
+        node.destroy_node()
+    assert frames[:35] == [*range(20, 30)] * 3 + [*range(20, 25)]
