@@ -1,4 +1,4 @@
-"""Rate-0 replay plus recording of ChgtDirection04.c3d, against a bare rclpy pair on the same messages.
+"""Rate-0 replay plus recording of ChgtDirection04.c3d, against a bare rclpy pair, same messages.
 
 Prints, for the kinestream graph (replay and recorder as separate processes,
 as replay_c3d.py runs them): frames per second, the ratio to real time and the
@@ -41,7 +41,8 @@ capture = read_c3d(sys.argv[1]); repeat = int(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('bare_publisher')
 qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-kinds = [(MarkerFrame, '/bare/markers', m.marker_frame), (ForcePlateFrame, '/bare/force_plates', m.force_plate_frame),
+kinds = [(MarkerFrame, '/bare/markers', m.marker_frame),
+         (ForcePlateFrame, '/bare/force_plates', m.force_plate_frame),
          (AnalogFrame, '/bare/analogs', m.analog_frame)]
 pubs = [(node.create_publisher(t, n, qos), f) for t, n, f in kinds]
 viz = node.create_publisher(MarkerArray, '/bare/markers_viz', qos)
@@ -154,10 +155,12 @@ def main() -> int:
     lazy_fps = statistics.median(r[0] for r in lazy)
     dropped = sum(r[2] for r in runs + lazy)
     bare = statistics.median(bare_run() for _ in range(3))
+    plates = len(capture.force_plates.plates) if capture.force_plates else 0
+    analogs = len(capture.analogs.labels) if capture.analogs else 0
     print(
-        f'{C3D.name}: {capture.n_frames} frames at {rate:g} Hz, {len(capture.markers.labels)} markers, '
-        f'{len(capture.force_plates.plates) if capture.force_plates else 0} plates, '
-        f'{len(capture.analogs.labels) if capture.analogs else 0} analog channels; {os.cpu_count()} CPUs'
+        f'{C3D.name}: {capture.n_frames} frames at {rate:g} Hz, '
+        f'{len(capture.markers.labels)} markers, {plates} plates, {analogs} analog channels; '
+        f'{os.cpu_count()} CPUs'
     )
     print(
         f'graph (replay -> recorder, rate 0): {fps:8.0f} frames/s  = {fps / rate:5.1f} x real time '
@@ -170,10 +173,12 @@ def main() -> int:
     print(f'dropped messages: {dropped} of {3 * capture.n_frames * 2 * RUNS}')
     print(f'bare rclpy pair, same messages: {bare:8.0f} frames/s  = {bare / rate:5.1f} x real time')
     print(f'graph / bare ceiling: {fps / bare:.2f}')
-    print(
-        f'targets: >= 10 x real time: {"met" if fps / rate >= 10 else "NOT met"}; zero loss: '
-        f'{"met" if dropped == 0 else "NOT met"}; >= 0.5 of ceiling: {"met" if fps / bare >= 0.5 else "NOT met"}'
-    )
+    verdicts = {
+        '>= 10 x real time': fps / rate >= 10,
+        'zero loss': dropped == 0,
+        '>= 0.5 of the ceiling': fps / bare >= 0.5,
+    }
+    print('targets: ' + '; '.join(f'{k}: {"met" if v else "NOT met"}' for k, v in verdicts.items()))
     return 0 if np.isfinite(fps) else 1
 
 

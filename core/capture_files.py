@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinestream.core.c3d import read_c3d
-from kinestream.core.capture import Capture
 from kinestream.core.errors import CaptureError
 from kinestream.core.opensim_files import read_trc_capture
+
+if TYPE_CHECKING:
+    from kinestream.core.capture import Capture
 
 SUFFIXES = ('.c3d', '.trc')
 

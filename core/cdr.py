@@ -10,11 +10,13 @@ there), which is what lets a replay run well above real time.
 from __future__ import annotations
 
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kinestream.core.bag.msgdefs import dependencies, msg_text, split_type
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 
 def _full(type_name: str) -> str:

@@ -1,4 +1,4 @@
-"""The messages of one point frame of a capture, as CDR bytes: markers, force plates, analogs, 3-D view.
+"""The messages of one point frame of a capture as CDR bytes: markers, plates, analogs, 3-D view.
 
 Built as rosbags messages and serialized by :mod:`kinestream.core.cdr`, so a
 replay publishes them as serialized bytes; subscribers receive ordinary
@@ -152,7 +152,7 @@ def markers_view(capture: Capture, index: int, frame_id: str) -> bytes:
 
 
 def view_stride(point_rate: float, view_rate: float) -> int:
-    """Every how many frames the 3-D view is published to stay at or under ``view_rate`` (0: off)."""
+    """Every how many frames the 3-D view is published to stay under ``view_rate`` (0: off)."""
     if view_rate <= 0.0:
         return 0
     return max(1, math.ceil(point_rate / view_rate))

@@ -52,7 +52,8 @@ def graph_environment(discovery_range: str | None = None) -> dict[str, str]:
     env = dict(os.environ)
     if discovery_range is not None:
         if discovery_range not in DISCOVERY_RANGES:
-            msg = f'discovery range {discovery_range!r}: expected one of {", ".join(DISCOVERY_RANGES)}'
+            known = ', '.join(DISCOVERY_RANGES)
+            msg = f'discovery range {discovery_range!r}: expected one of {known}'
             raise ValueError(msg)
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
     else:

@@ -23,7 +23,10 @@ WHEEL_BUILDER = re.compile(r'/opt/python/cp3\d+-cp3\d+')
 
 def venv_paths(venv: Path) -> tuple[str, str]:
     """Return (Python include dir, numpy include dir) of the venv's interpreter."""
-    code = 'import sysconfig, numpy; print(sysconfig.get_paths()["include"]); print(numpy.get_include())'
+    code = (
+        'import sysconfig, numpy; '
+        'print(sysconfig.get_paths()["include"]); print(numpy.get_include())'
+    )
     out = subprocess.run(
         [str(venv / 'bin' / 'python'), '-c', code],
         check=True,
@@ -87,6 +90,7 @@ def build(venv: Path, build_dir: Path, package: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Build and install every interface package of msgs/ into the venv; 0 on success."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--venv', type=Path, required=True)
     parser.add_argument('--build-dir', type=Path, default=Path('build'))

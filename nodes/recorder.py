@@ -191,7 +191,7 @@ class Recorder(Node):
                 self._writer.flush()
 
     def close(self) -> Path | None:
-        """Close the bag (metadata.yaml written); the bag directory, None if nothing was recorded."""
+        """Close the bag, writing metadata.yaml; the bag directory, None if nothing was recorded."""
         with self._lock:
             writer, self._writer = self._writer, None
         if writer is None:

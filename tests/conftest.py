@@ -15,7 +15,8 @@ if TYPE_CHECKING:
 
 # One ROS domain for this test run, set before any node exists; the graph stays on this host.
 os.environ.setdefault(
-    'ROS_DOMAIN_ID', str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100))
+    'ROS_DOMAIN_ID',
+    str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100)),  # noqa: S311
 )
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

@@ -1,1 +1,1 @@
-"""Recording in the rosbag2 layout with MCAP storage: writer, metadata, recovery, msg definitions."""
+"""Recordings in the rosbag2 layout with MCAP storage: writer, reader, metadata, recovery."""

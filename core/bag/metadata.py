@@ -85,7 +85,10 @@ def read_metadata(bag: Path) -> dict[str, Any]:
             data = yaml.safe_load(stream)
         info: dict[str, Any] = data['rosbag2_bagfile_information']
     except FileNotFoundError as err:
-        msg = f'{path}: no metadata; if the recorder was killed, rebuild it with kinestream-bag-reindex'
+        msg = (
+            f'{path}: no metadata; if the recorder was killed, '
+            'rebuild it with kinestream-bag-reindex'
+        )
         raise BagError(msg) from err
     except (yaml.YAMLError, KeyError, TypeError) as err:
         msg = f'{path}: not a rosbag2 metadata file: {err}'

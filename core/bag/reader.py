@@ -70,7 +70,8 @@ def bag_info(bag: Path | str) -> BagInfo:
         msg = f'{path / "metadata.yaml"}: missing field {err}'
         raise BagError(msg) from err
     if info.get('storage_identifier') != 'mcap':
-        msg = f'{path / "metadata.yaml"}: storage_identifier is {info.get("storage_identifier")!r}, not mcap'
+        storage = info.get('storage_identifier')
+        msg = f'{path / "metadata.yaml"}: storage_identifier is {storage!r}, not mcap'
         raise BagError(msg)
     return BagInfo(
         path=path, topics=topics, message_counts=counts, files=files, start=start, duration=duration

@@ -6,14 +6,18 @@ from pathlib import Path
 
 from kinestream.core.bag.reader import bag_info
 
+KIB = 1024
+
 
 def _size(n_bytes: int) -> str:
-    size = float(n_bytes)
-    for unit in ('B', 'KiB', 'MiB', 'GiB'):
-        if size < 1024 or unit == 'GiB':
-            return f'{size:.1f} {unit}' if unit != 'B' else f'{n_bytes} B'
-        size /= 1024
-    return f'{n_bytes} B'
+    if n_bytes < KIB:
+        return f'{n_bytes} B'
+    size = n_bytes / KIB
+    for unit in ('KiB', 'MiB'):
+        if size < KIB:
+            return f'{size:.1f} {unit}'
+        size /= KIB
+    return f'{size:.1f} GiB'
 
 
 def bag_summary(bag: Path | str) -> str:

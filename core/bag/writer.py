@@ -2,14 +2,15 @@
 
 Messages are stored as the serialized bytes they were received as. Each MCAP
 file is opened with ``'xb'`` (a recording is never overwritten) and every
-completed chunk is handed to the operating system as soon as it is written: after a crash, everything up to the last completed chunk can be
-recovered (:mod:`kinestream.core.bag.recover`).
+completed chunk is handed to the operating system as soon as it is written:
+after a crash, everything up to the last completed chunk can be recovered
+(:mod:`kinestream.core.bag.recover`).
 """
 
 from __future__ import annotations
 
 from importlib.metadata import version
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Self
 
 from kinestream.core.bag.metadata import metadata, write_metadata
 from kinestream.core.bag.msgdefs import message_definition
@@ -199,7 +200,7 @@ class BagWriter:
         self._writer = None
         self._stream = None
 
-    def __enter__(self) -> BagWriter:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *_: object) -> None:

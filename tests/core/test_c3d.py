@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import ezc3d
 import numpy as np
@@ -11,6 +11,9 @@ import pytest
 from kinestream.core.c3d import read_c3d
 from kinestream.core.capture_files import read_capture
 from kinestream.core.errors import CaptureError
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 READABLE = [
     'c3d/Eb015pi.c3d',
@@ -88,7 +91,7 @@ def test_c3d_force_plates_on_the_subject_carry_body_weight(data: Path) -> None:
 
 def test_c3d_missing_file_is_named(tmp_path: Path) -> None:
     missing = tmp_path / 'nowhere.c3d'
-    with pytest.raises(CaptureError, match='nowhere.c3d'):
+    with pytest.raises(CaptureError, match=r'nowhere\.c3d'):
         read_c3d(missing)
 
 

@@ -43,7 +43,8 @@ def demo_bag(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
         '--summary',
     )
     assert result.returncode == 0, result.stderr
-    assert str(bag) in result.stdout and '/mocap/markers' in result.stdout
+    assert str(bag) in result.stdout
+    assert '/mocap/markers' in result.stdout
     return bag
 
 
@@ -116,7 +117,8 @@ def test_replay_c3d_bad_file_fails_fast_and_records_nothing(
         'replay_c3d.py', '--c3d', str(data / name), '--rate', '0', '--record', str(bag), timeout=30
     )
     assert result.returncode != 0
-    assert Path(name).name in result.stderr and reason in result.stderr
+    assert Path(name).name in result.stderr
+    assert reason in result.stderr
     assert not bag.exists()
 
 

@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-
 from test_graph_in_process import run_graph
 
 if TYPE_CHECKING:
@@ -20,11 +19,13 @@ def parse_trc(path: Path) -> tuple[np.ndarray, np.ndarray]:
     values = lines[2].split('\t')
     n_markers, units = int(values[3]), values[4]
     width = 2 + 3 * n_markers
-    rows = np.array([
-        [float(v) if v.strip() else np.nan for v in (line.split('\t') + [''] * width)[:width]]
-        for line in lines[6:]
-        if line.strip()
-    ])
+    rows = np.array(
+        [
+            [float(v) if v.strip() else np.nan for v in (line.split('\t') + [''] * width)[:width]]
+            for line in lines[6:]
+            if line.strip()
+        ]
+    )
     return rows[:, 1], rows[:, 2:].reshape(len(rows), -1, 3) * {'mm': 1e-3, 'm': 1.0}[units]
 
 
@@ -34,7 +35,9 @@ def parse_mot(path: Path) -> tuple[list[str], np.ndarray]:
     return lines[end + 1].split('\t'), np.loadtxt(lines[end + 2 :])
 
 
-def test_graph_opensim_trc_and_grf_recorded_exactly(ros_context, data: Path, tmp_path: Path) -> None:  # noqa: ANN001
+def test_graph_opensim_trc_and_grf_recorded_exactly(
+    ros_context, data: Path, tmp_path: Path
+) -> None:
     folder = data / 'opensim' / 'gait2392_id'
     trc, mot = folder / 'subject01_walk1.trc', folder / 'subject01_walk1_grf.mot'
     bag = tmp_path / 'bag'
@@ -51,7 +54,9 @@ def test_graph_opensim_trc_and_grf_recorded_exactly(ros_context, data: Path, tmp
                 i = message.frame_index
                 markers.append(i)
                 assert abs(stamp.stamp.sec + stamp.stamp.nanosec * 1e-9 - times[i]) < 1e-9
-                np.testing.assert_allclose(message.positions.reshape(-1, 3), positions[i], rtol=1e-12)
+                np.testing.assert_allclose(
+                    message.positions.reshape(-1, 3), positions[i], rtol=1e-12
+                )
             elif connection.topic == '/mocap/force_plates' and message.samples:
                 plates += message.samples
                 first = stamp.stamp.sec + stamp.stamp.nanosec * 1e-9

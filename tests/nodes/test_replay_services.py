@@ -67,7 +67,7 @@ def call(client, kind, name: str, request):
 
 
 def test_replay_services_pause_resume_seek(graph) -> None:
-    replay, client, frames, statuses = graph
+    _, client, frames, statuses = graph
     wait_for(
         lambda: statuses and statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'a PAUSED status'
     )
@@ -78,9 +78,11 @@ def test_replay_services_pause_resume_seek(graph) -> None:
     wait_for(lambda: statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'PAUSED after pause')
     paused_at = statuses[-1].next_frame
     answer = call(client, Seek, '/mocap_replay/seek', Seek.Request(frame=150))
-    assert answer.success and answer.next_frame == 150
+    assert answer.success
+    assert answer.next_frame == 150
     refused = call(client, Seek, '/mocap_replay/seek', Seek.Request(frame=5000))
-    assert not refused.success and '5000' in refused.message
+    assert not refused.success
+    assert '5000' in refused.message
     received = len(frames)
     assert call(client, Trigger, '/mocap_replay/resume', Trigger.Request()).success
     wait_for(lambda: statuses[-1].state == ReplayStatus.FINISHED, TIMEOUT, 'FINISHED')
@@ -131,7 +133,7 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
     assert arrivals[-1] - arrivals[0] > 0.9 * 202 / 200
 
 
-def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) -> None:  # noqa: ANN001
+def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) -> None:
     replay = CaptureReplay(
         context=ros_context,
         parameter_overrides=[
@@ -147,7 +149,9 @@ def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) ->
     node = Node('loop_test', context=ros_context)
     frames: list[int] = []
     node.create_subscription(
-        MarkerFrame, '/mocap/markers', lambda m: frames.append(m.frame_index),
+        MarkerFrame,
+        '/mocap/markers',
+        lambda m: frames.append(m.frame_index),
         QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
     )
     executor = MultiThreadedExecutor(num_threads=2, context=ros_context)

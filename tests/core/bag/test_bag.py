@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pytest
@@ -23,6 +21,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 class Decoded(NamedTuple):
@@ -177,4 +178,4 @@ def test_bag_recover_after_kill_keeps_every_completed_chunk(
     assert frames == list(range(kept))
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         assert sum(1 for _ in reader.messages()) == kept
-    assert os.path.exists(bag / 'killed_0.mcap.truncated')
+    assert (bag / 'killed_0.mcap.truncated').exists()
