@@ -46,6 +46,13 @@ bench: setup
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream
 	$(VENV)/bin/ruff format --check core nodes launch_scripts tests bench msgs kinestream
+	# mypy sees the installed package layout through a tree of links (the editable install maps it)
+	rm -rf build/mypy && mkdir -p build/mypy/kinestream
+	cp kinestream/__init__.py build/mypy/kinestream/
+	ln -s $(CURDIR)/core build/mypy/kinestream/core
+	ln -s $(CURDIR)/nodes build/mypy/kinestream/nodes
+	ln -s $(CURDIR)/launch_scripts build/mypy/kinestream/launch
+	cd build/mypy && $(abspath $(VENV))/bin/mypy --strict --ignore-missing-imports -p kinestream
 
 clean:
 	rm -rf build $(VENV) out

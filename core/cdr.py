@@ -39,7 +39,7 @@ def typestore(*type_names: str) -> Typestore:
 def message_type(type_name: str) -> type[Any]:
     """The rosbags dataclass of an installed message type."""
     full = _full(type_name)
-    return typestore(full).types[full]  # type: ignore[no-any-return]
+    return typestore(full).types[full]
 
 
 def serialize(message: Any, type_name: str) -> bytes:  # noqa: ANN401 - any rosbags message

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     import numpy.typing as npt
 
     FloatArray = npt.NDArray[np.float64]
+    BoolArray = npt.NDArray[np.bool_]
 
 TRC_HEADER_LINES = 5
 AXES = ('x', 'y', 'z')
@@ -198,7 +199,9 @@ def grf_force_plates(table: Table, frame_times: FloatArray) -> ForcePlates:
         force = vector('force_v')
         point = vector('force_p')
         torque = vector('torque_')
-        valid = np.isfinite(point).all(axis=1) & np.isfinite(torque).all(axis=1)
+        valid: BoolArray = np.asarray(
+            np.isfinite(point).all(axis=1) & np.isfinite(torque).all(axis=1)
+        )
         plates.append(
             ForcePlate(
                 name=prefix.rstrip('_') or 'ground',

@@ -56,7 +56,9 @@ class BagPlayer(Node):
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('player', **kwargs)
         bag = str(self.declare_parameter('bag', '').value)
-        topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
+        topics: list[str] = (
+            self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
+        )
         options = StreamOptions(
             rate=float(self.declare_parameter('rate', 1.0).value),
             loop=bool(self.declare_parameter('loop', False).value),

@@ -42,7 +42,7 @@ from kinestream.nodes.qos import qos_to_dict, recording_qos
 from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -59,8 +59,10 @@ class Recorder(Node):
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('recorder', **kwargs)
         output = str(self.declare_parameter('output', '').value)
-        topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
-        exclude = self.declare_parameter('exclude', DEFAULT_EXCLUDE).value or []
+        topics: list[str] = (
+            self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
+        )
+        exclude: list[str] = self.declare_parameter('exclude', DEFAULT_EXCLUDE).value or []
         self._compression = str(self.declare_parameter('compression', 'zstd').value)
         self._chunk_size = int(self.declare_parameter('chunk_size', 1 << 20).value)
         self._max_size = int(self.declare_parameter('max_bag_size', 0).value)

@@ -17,7 +17,7 @@ from typing import Any
 
 from kinestream.core.errors import BagError
 from rosbags.typesys import get_types_from_msg
-from rosbags.typesys.base import Nodetype
+from rosbags.interfaces import Nodetype
 
 SEPARATOR = '=' * 80
 

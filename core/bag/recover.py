@@ -118,7 +118,7 @@ def _repair(path: Path) -> tuple[list[TopicInfo], FileStats]:
                     ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence
                 )
                 stats.add(channels[m.channel_id].topic, m.log_time)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
     path.rename(path.with_name(path.name + '.truncated'))
     repaired.rename(path)
     return [_topic(c, schemas.get(c.schema_id)) for c in channels.values()], stats

@@ -38,7 +38,7 @@ class TopicInfo:
 
     def qos_yaml(self) -> str:
         """The offered QoS profiles as the YAML string rosbag2 stores in MCAP channel metadata."""
-        return yaml.safe_dump(list(self.offered_qos), sort_keys=False)
+        return str(yaml.safe_dump(list(self.offered_qos), sort_keys=False))
 
 
 @dataclass(slots=True)
@@ -64,4 +64,4 @@ def header_stamp_ns(data: bytes | memoryview) -> int:
     """Stamp, ns, of a CDR-serialized message whose first field is a std_msgs/Header."""
     little = data[1] & 1
     sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
+    return int(sec) * 1_000_000_000 + int(nanosec)

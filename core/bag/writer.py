@@ -10,7 +10,7 @@ after a crash, everything up to the last completed chunk can be recovered
 from __future__ import annotations
 
 from importlib.metadata import version
-from typing import TYPE_CHECKING, Self
+from typing import IO, TYPE_CHECKING, Self, cast
 
 from kinestream.core.bag.metadata import metadata, write_metadata
 from kinestream.core.bag.msgdefs import message_definition
@@ -138,7 +138,7 @@ class BagWriter:
     def flush(self) -> None:
         """Complete the chunk in progress and hand it to the operating system."""
         if self._writer is not None:
-            self._writer.flush()
+            self._writer.flush()  # type: ignore[no-untyped-call]
 
     def close(self) -> Path:
         """Finish the last file and write metadata.yaml; returns the bag directory."""
@@ -170,7 +170,9 @@ class BagWriter:
         name = f'{self.path.name}_{len(self._files)}.mcap'
         self._stream = _FlushedFile(self.path / name)
         self._writer = Writer(
-            self._stream, chunk_size=self._chunk_size, compression=self._compression
+            cast('IO[bytes]', self._stream),
+            chunk_size=self._chunk_size,
+            compression=self._compression,
         )
         self._writer.start(profile='ros2', library=LIBRARY)
         self._files.append(FileStats(path=name))
@@ -195,7 +197,7 @@ class BagWriter:
 
     def _finish_file(self) -> None:
         if self._writer is not None and self._stream is not None:
-            self._writer.finish()
+            self._writer.finish()  # type: ignore[no-untyped-call]
             self._stream.close()
         self._writer = None
         self._stream = None
