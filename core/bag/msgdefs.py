@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from kinestream.core.errors import BagError
-from rosbags.typesys import get_types_from_msg
 from rosbags.interfaces import Nodetype
+from rosbags.typesys import get_types_from_msg
 
 SEPARATOR = '=' * 80
 
