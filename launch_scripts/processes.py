@@ -18,7 +18,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Self
 
+from kinestream.core.bag.summary import bag_summary
+
 if TYPE_CHECKING:
+    from argparse import ArgumentParser, Namespace
     from collections.abc import Mapping
     from types import TracebackType
 
@@ -134,3 +137,71 @@ class NodeProcesses:
 
 def _raise_interrupt(*_: object) -> None:
     raise KeyboardInterrupt
+
+
+def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
+    """The options every streaming launch script shares: rate, loop, record, summary, range."""
+    parser.add_argument('--rate', type=float, default=1.0, help=rate_help)
+    parser.add_argument('--loop', action='store_true', help='again and again (no --record)')
+    parser.add_argument('--record', default='', help='record into this new bag directory')
+    parser.add_argument(
+        '--max-bag-size', type=int, default=0, help='bytes per MCAP file (0: one file)'
+    )
+    parser.add_argument('--summary', action='store_true', help='print what was recorded')
+    parser.add_argument(
+        '--discovery-range',
+        choices=DISCOVERY_RANGES,
+        default=None,
+        help='ROS_AUTOMATIC_DISCOVERY_RANGE (default: the environment, else LOCALHOST)',
+    )
+
+
+def parse_stream_arguments(parser: ArgumentParser, argv: list[str] | None) -> Namespace:
+    """Parse the command line; --loop with --record is refused."""
+    args = parser.parse_args(argv)
+    if args.loop and args.record:
+        parser.error('--loop and --record: a loop never finishes its recording')
+    return args
+
+
+def run_stream_graph(
+    args: Namespace,
+    *,
+    module: str,
+    parameters: dict[str, object],
+    status_topic: str,
+    recorder: Mapping[str, object] | None = None,
+) -> int:
+    """Run a streaming node (``replay``, ``player``), with a recorder when ``args.record``.
+
+    With a recording, the graph is done when the recorder has every message the
+    streamer reports and has closed the bag; without, when the streamer finishes.
+    Returns the exit code (130 on Ctrl-C) and prints the bag summary when asked.
+    """
+    streamer = {
+        **parameters,
+        'rate': args.rate,
+        'loop': args.loop,
+        'wait_for_subscribers': 1 if args.record else 0,
+        'exit_on_finish': not args.record and not args.loop,
+    }
+    with NodeProcesses(discovery_range=args.discovery_range) as graph:
+        try:
+            if args.record:
+                graph.start(
+                    'recorder',
+                    'recorder',
+                    {
+                        'output': args.record,
+                        'finish_on_status': status_topic,
+                        'max_bag_size': args.max_bag_size,
+                        **(recorder or {}),
+                    },
+                )
+            graph.start(module, module, streamer)
+            code = graph.finish(main='recorder' if args.record else module)
+        except KeyboardInterrupt:
+            return 130
+    if code == 0 and args.record and args.summary:
+        print(bag_summary(args.record))
+    return code
