@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,8 @@ from expected import check_bag_against_c3d
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.launch.processes import NodeProcesses
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 ROOT = Path(__file__).parents[2]
 TIMEOUT = 120  # s
@@ -183,3 +186,32 @@ def test_replay_c3d_ctrl_c_stops_every_node_and_closes_the_bag(tmp_path: Path, d
     assert 0 < info.message_counts['/mocap/markers'] < 1367
     survivors = subprocess.run(['pgrep', '-f', f'output:=.{bag}'], capture_output=True, check=False)
     assert survivors.stdout == b''
+
+
+def test_replay_c3d_bag_decodes_with_mcap_ros2(demo_bag: Path) -> None:
+    counts: dict[str, int] = defaultdict(int)
+    for file in bag_info(demo_bag).files:
+        with file.open('rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for schema, channel, _, message in reader.iter_decoded_messages():
+                assert schema.encoding == 'ros2msg'
+                assert 'MSG: std_msgs/Header' in schema.data.decode()
+                assert 'reliability' in channel.metadata['offered_qos_profiles']
+                counts[channel.topic] += 1
+                assert message is not None
+    assert dict(counts) == bag_info(demo_bag).message_counts
+
+
+def test_bag_reindex_command_rebuilds_metadata(demo_bag: Path, tmp_path: Path) -> None:
+    copy = tmp_path / 'copy'
+    shutil.copytree(demo_bag, copy)
+    (copy / 'metadata.yaml').unlink()
+    result = subprocess.run(
+        [str(Path(sys.executable).parent / 'kinestream-bag-reindex'), str(copy)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert bag_info(copy).message_counts == bag_info(demo_bag).message_counts
