@@ -11,3 +11,7 @@ class CaptureError(KinestreamError):
 
 class BagError(KinestreamError):
     """A recording cannot be written, read or recovered."""
+
+
+class ModelError(KinestreamError):
+    """A model file or table is malformed or uses what kinestream does not support."""

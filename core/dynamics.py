@@ -1,0 +1,88 @@
+"""Inverse dynamics: generalized forces from motion and external loads, Pinocchio's RNEA.
+
+Frames: loads are given in the ground (world) frame, as a force applied at a
+point plus a free torque. Generalized forces come out for the model's own
+coordinates (N m for rotations, N for translations), pelvis residuals included.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+from kinestream.core.errors import ModelError
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from kinestream.core.model.multibody import Multibody
+
+    FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class BodyLoad:
+    """A load on a body over F frames, ground frame.
+
+    Attributes:
+        body: the body it acts on.
+        force: (F, 3) force, N, applied at ``point``.
+        point: (F, 3) point of application, m.
+        torque: (F, 3) free torque, N m.
+
+    """
+
+    body: str
+    force: FloatArray
+    point: FloatArray
+    torque: FloatArray
+
+
+def inverse_dynamics(
+    multibody: Multibody,
+    q: FloatArray,
+    u: FloatArray,
+    udot: FloatArray,
+    loads: tuple[BodyLoad, ...] | list[BodyLoad] = (),
+) -> FloatArray:
+    """Generalized forces (F, n) that produce udot under gravity and ``loads``.
+
+    Args:
+        multibody: the model.
+        q: (F, n) coordinates, rad or m, in the model's order.
+        u: (F, n) speeds, rad/s or m/s.
+        udot: (F, n) accelerations, rad/s^2 or m/s^2.
+        loads: external loads on bodies, ground frame.
+
+    Raises:
+        ModelError: a load names a body the model does not have.
+
+    """
+    model = multibody.model
+    data = model.createData()
+    q_pin, v_pin, a_pin = multibody.expand(q, u, udot)
+    for load in loads:
+        if load.body not in multibody.body_frames:
+            known = ', '.join(multibody.body_frames)
+            msg = f'load on body {load.body!r}: the model has no such body ({known})'
+            raise ModelError(msg)
+    frames = [model.frames[multibody.body_frames[load.body]] for load in loads]
+    # spatial force about the ground origin, ground axes: (F, p x F + T)
+    wrenches = [
+        np.concatenate([load.force, np.cross(load.point, load.force) + load.torque], axis=1)
+        for load in loads
+    ]
+    tau_pin = np.empty_like(q_pin)
+    for i in range(q_pin.shape[0]):
+        fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            fext.append(pin.Force.Zero())
+        if loads:
+            pin.forwardKinematics(model, data, q_pin[i])
+            for frame, wrench in zip(frames, wrenches, strict=True):
+                # oMi maps joint to ground: the joint-frame force is oMi^-1 of the ground one
+                oMi = data.oMi[frame.parentJoint]
+                fext[frame.parentJoint] += oMi.actInv(pin.Force(wrench[i]))
+        tau_pin[i] = pin.rnea(model, data, q_pin[i], v_pin[i], a_pin[i], fext)
+    return multibody.generalized(q, tau_pin)

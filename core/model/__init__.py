@@ -1,0 +1,1 @@
+"""Musculoskeletal models as Pinocchio models: OpenSim .osim files and CusToM tables."""

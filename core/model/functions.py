@@ -1,0 +1,192 @@
+"""OpenSim's one-variable functions, vectorised, with first and second derivatives.
+
+A joint's transform axes and moving path points are functions of one
+coordinate: constants, linear functions, multiplier functions and splines.
+:class:`SimmSpline` is the cubic spline of SIMM and OpenSim (Forsythe, Malcolm
+and Moler's end conditions: the third derivative at each end matches that of
+the cubic through the four end knots), extrapolated linearly outside its knots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    FloatArray = npt.NDArray[np.float64]
+
+#: Fewer knots than this make a SimmSpline a straight line between them.
+SPLINE_MIN_KNOTS = 3
+#: The FMM end conditions use the four end knots.
+FMM_END_KNOTS = 4
+
+
+class Function(Protocol):
+    """f(x) with derivatives, elementwise over an array of x."""
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """F (derivative 0), f' (1) or f'' (2) at every x."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class Constant:
+    """f(x) = value."""
+
+    value: float
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        return np.full(np.shape(x), self.value if derivative == 0 else 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Linear:
+    """f(x) = slope x + intercept."""
+
+    slope: float
+    intercept: float = 0.0
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        x = np.asarray(x, dtype=np.float64)
+        if derivative == 0:
+            return self.slope * x + self.intercept
+        return np.full(x.shape, self.slope if derivative == 1 else 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Multiplier:
+    """f(x) = scale g(x)."""
+
+    scale: float
+    function: Function
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        return self.scale * self.function(x, derivative)
+
+
+@dataclass(frozen=True, slots=True)
+class Polynomial:
+    """f(x) = c0 x^n + ... + cn (coefficients highest order first, as OpenSim writes them)."""
+
+    coefficients: tuple[float, ...]
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        poly = np.polynomial.Polynomial(self.coefficients[::-1]).deriv(derivative)
+        return np.asarray(poly(np.asarray(x, dtype=np.float64)), dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class PiecewiseLinear:
+    """Straight lines between knots, continued with the end slopes."""
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        knots, values = np.asarray(self.x), np.asarray(self.y)
+        slopes = np.diff(values) / np.diff(knots)
+        segment = np.clip(np.searchsorted(knots, x, side='right') - 1, 0, len(slopes) - 1)
+        if derivative == 0:
+            return np.asarray(values[segment] + slopes[segment] * (x - knots[segment]))
+        return np.asarray(slopes[segment] if derivative == 1 else np.zeros(np.shape(x)))
+
+
+@dataclass(frozen=True, slots=True)
+class NaturalSpline:
+    """A natural cubic spline through the knots."""
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        spline = CubicSpline(self.x, self.y, bc_type='natural')
+        return np.asarray(spline(np.asarray(x, dtype=np.float64), derivative))
+
+
+@dataclass(frozen=True, slots=True)
+class SimmSpline:
+    """OpenSim's SimmSpline; coefficients per knot: y + b dx + c dx^2 + d dx^3."""
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    _coefficients: tuple[FloatArray, FloatArray, FloatArray] = field(
+        init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, '_coefficients', fmm_coefficients(self.x, self.y))
+
+    def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
+        """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        knots, values = np.asarray(self.x), np.asarray(self.y)
+        b, c, d = self._coefficients
+        x = np.asarray(x, dtype=np.float64)
+        i = np.clip(np.searchsorted(knots, x, side='right') - 1, 0, len(knots) - 2)
+        dx = x - knots[i]
+        inside = (x >= knots[0]) & (x <= knots[-1])
+        below = x < knots[0]
+        if derivative == 0:
+            cubic = values[i] + dx * (b[i] + dx * (c[i] + dx * d[i]))
+            line = np.where(
+                below, values[0] + (x - knots[0]) * b[0], values[-1] + (x - knots[-1]) * b[-1]
+            )
+        elif derivative == 1:
+            cubic = b[i] + dx * (2.0 * c[i] + 3.0 * dx * d[i])
+            line = np.where(below, b[0], b[-1])
+        else:
+            cubic = 2.0 * c[i] + 6.0 * d[i] * dx
+            line = np.zeros(x.shape)
+        return np.where(inside, cubic, line)
+
+
+def fmm_coefficients(
+    x: tuple[float, ...], y: tuple[float, ...]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """b, c, d of the Forsythe-Malcolm-Moler cubic spline through (x, y), shape (n,) each."""
+    knots, values = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    n = len(knots)
+    if n < 2 or knots.shape != values.shape or np.any(np.diff(knots) <= 0):  # noqa: PLR2004
+        msg = f'spline knots {x}: need at least 2, strictly increasing, as many as values'
+        raise ValueError(msg)
+    if n < SPLINE_MIN_KNOTS:
+        slope = (values[1] - values[0]) / (knots[1] - knots[0])
+        return np.full(n, slope), np.zeros(n), np.zeros(n)
+    h = np.diff(knots)
+    slopes = np.diff(values) / h
+    # tridiagonal system for sigma (c / 3 after scaling), FMM's formulation
+    diag = np.empty(n)
+    rhs = np.zeros(n)
+    diag[1:-1] = 2.0 * (h[:-1] + h[1:])
+    rhs[1:-1] = slopes[1:] - slopes[:-1]
+    diag[0], diag[-1] = -h[0], -h[-1]
+    if n >= FMM_END_KNOTS:
+        first = rhs[2] / (knots[3] - knots[1]) - rhs[1] / (knots[2] - knots[0])
+        last = rhs[-2] / (knots[-1] - knots[-3]) - rhs[-3] / (knots[-2] - knots[-4])
+        rhs[0] = first * h[0] ** 2 / (knots[3] - knots[0])
+        rhs[-1] = -last * h[-1] ** 2 / (knots[-1] - knots[-4])
+    for i in range(1, n):  # forward elimination (off-diagonals are h)
+        t = h[i - 1] / diag[i - 1]
+        diag[i] -= t * h[i - 1]
+        rhs[i] -= t * rhs[i - 1]
+    sigma = np.empty(n)
+    sigma[-1] = rhs[-1] / diag[-1]
+    for i in range(n - 2, -1, -1):
+        sigma[i] = (rhs[i] - h[i] * sigma[i + 1]) / diag[i]
+    b = np.empty(n)
+    d = np.empty(n)
+    b[:-1] = slopes - h * (sigma[1:] + 2.0 * sigma[:-1])
+    b[-1] = slopes[-1] + h[-1] * (sigma[-2] + 2.0 * sigma[-1])
+    d[:-1] = (sigma[1:] - sigma[:-1]) / h
+    d[-1] = d[-2]
+    return b, 3.0 * sigma, d

@@ -1,0 +1,181 @@
+"""A model's kinematic tree in Pinocchio, and the map between its coordinates and Pinocchio's.
+
+Each transform axis that moves is one Pinocchio joint of one degree of freedom
+(prismatic or revolute, about its own axis), so a CustomJoint becomes a chain:
+translations along the parent frame's axes, then rotations in order, body-fixed.
+Pinocchio's configuration is then a function of the model's coordinates, one
+per degree of freedom: ``q_pin[k] = f_k(q[c_k])``. For most axes f is the
+identity; for gait2392's knee the tibial translations are splines of
+knee_angle. Velocities and accelerations follow by the chain rule,
+``v_pin = f'(q) u``, ``a_pin = f''(q) u^2 + f'(q) udot``, and generalized forces
+come back on the model's coordinates by virtual work, ``tau[c] = sum f'_k tau_pin[k]``
+(the transpose of the coupling Jacobian). Axes that do not move (constant
+functions) are folded into fixed placements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+from kinestream.core.errors import ModelError
+from kinestream.core.model.functions import Constant, Function, Multiplier
+from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from kinestream.core.model.osim import Joint
+
+    FloatArray = npt.NDArray[np.float64]
+    IntArray = npt.NDArray[np.intp]
+
+
+@dataclass(frozen=True, slots=True)
+class Multibody:
+    """A Pinocchio model with the coordinates it is driven by.
+
+    Attributes:
+        model: the Pinocchio model; every degree of freedom is a 1-dof joint
+            (nq == nv).
+        coordinates: the model's coordinate names, in its own (CoordinateSet) order.
+        ranges: (n, 2) lower and upper limit of each coordinate, rad or m.
+        locked: (n,) true for a locked coordinate.
+        drivers: (nv,) index of the coordinate that drives each Pinocchio dof.
+        functions: for each Pinocchio dof, its function of the driving coordinate.
+        body_frames: Pinocchio frame id of each body's own frame (origin and axes of the body).
+
+    """
+
+    model: pin.Model
+    coordinates: tuple[str, ...]
+    ranges: FloatArray
+    locked: npt.NDArray[np.bool_]
+    drivers: IntArray
+    functions: tuple[Function, ...]
+    body_frames: dict[str, int]
+
+    @property
+    def nq(self) -> int:
+        """Number of the model's coordinates."""
+        return len(self.coordinates)
+
+    def expand(
+        self, q: FloatArray, u: FloatArray | None = None, udot: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Pinocchio q, v, a of (F, n) coordinates, speeds and accelerations; each (F, nv)."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        u = np.zeros_like(q) if u is None else np.atleast_2d(u)
+        udot = np.zeros_like(q) if udot is None else np.atleast_2d(udot)
+        x, xd, xdd = q[:, self.drivers], u[:, self.drivers], udot[:, self.drivers]
+        q_pin = np.empty_like(x)
+        v_pin = np.empty_like(x)
+        a_pin = np.empty_like(x)
+        for k, function in enumerate(self.functions):
+            d1 = function(x[:, k], 1)
+            q_pin[:, k] = function(x[:, k])
+            v_pin[:, k] = d1 * xd[:, k]
+            a_pin[:, k] = function(x[:, k], 2) * xd[:, k] ** 2 + d1 * xdd[:, k]
+        return q_pin, v_pin, a_pin
+
+    def coupling(self, q: FloatArray) -> FloatArray:
+        """(F, nv) df_k/dq of each Pinocchio dof with respect to its driving coordinate."""
+        x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
+        return np.stack([f(x[:, k], 1) for k, f in enumerate(self.functions)], axis=1)
+
+    def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
+        """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""
+        weighted = np.atleast_2d(tau_pin) * self.coupling(q)
+        tau = np.zeros((weighted.shape[0], self.nq))
+        np.add.at(tau, (slice(None), self.drivers), weighted)
+        return tau
+
+
+def _se3(rotation: FloatArray, translation: FloatArray) -> pin.SE3:
+    return pin.SE3(
+        np.asarray(rotation, dtype=np.float64), np.asarray(translation, dtype=np.float64)
+    )
+
+
+def _rotation(axis: FloatArray, angle: float) -> FloatArray:
+    return np.asarray(pin.AngleAxis(angle, axis).matrix(), dtype=np.float64)
+
+
+def _is_constant(function: Function) -> bool:
+    if isinstance(function, Multiplier):
+        return _is_constant(function.function)
+    return isinstance(function, Constant)
+
+
+class _Builder:
+    def __init__(self, osim: OsimModel) -> None:
+        self.osim = osim
+        self.model = pin.Model()
+        self.model.name = osim.name
+        self.model.gravity = pin.Motion(np.concatenate([osim.gravity, np.zeros(3)]))
+        self.index = {c.name: i for i, c in enumerate(osim.coordinates)}
+        self.drivers: list[int] = []
+        self.functions: list[Function] = []
+        # joint id and placement in it of each body frame
+        self.bodies: dict[str, tuple[int, pin.SE3]] = {GROUND: (0, pin.SE3.Identity())}
+        self.body_frames: dict[str, int] = {GROUND: 0}
+
+    def add(self, joint: Joint) -> None:
+        parent_joint, body_in_parent = self.bodies[joint.parent.body]
+        offset = _se3(joint.parent.rotation, joint.parent.translation)
+        pending = body_in_parent * offset  # the joint's parent frame F in the parent joint's frame
+        current = parent_joint
+        translations = [a for a in joint.axes if a.kind != ROTATION]
+        rotations = [a for a in joint.axes if a.kind == ROTATION]
+        for axis in translations + rotations:
+            rotating = axis.kind == ROTATION
+            if axis.coordinate is None or _is_constant(axis.function):
+                amount = float(axis.function(np.zeros(1))[0])
+                if rotating:
+                    pending = pending * _se3(_rotation(axis.axis, amount), np.zeros(3))
+                else:
+                    pending = pending * _se3(np.eye(3), axis.axis * amount)
+                continue
+            kind = pin.JointModelRevoluteUnaligned if rotating else pin.JointModelPrismaticUnaligned
+            name = f'{joint.name}_{axis.coordinate}_{"r" if rotating else "t"}{len(self.drivers)}'
+            current = self.model.addJoint(current, kind(axis.axis), pending, name)
+            self.drivers.append(self.index[axis.coordinate])
+            self.functions.append(axis.function)
+            pending = pin.SE3.Identity()
+        child_offset = _se3(joint.child.rotation, joint.child.translation)
+        body_placement = pending * child_offset.inverse()
+        body = self.osim.bodies[joint.child.body]
+        inertia = pin.Inertia(body.mass, body.com, body.inertia)
+        self.model.appendBodyToJoint(current, body_placement.act(inertia), pin.SE3.Identity())
+        self.bodies[body.name] = (current, body_placement)
+        parent_frame = self.model.getFrameId(self.model.names[current]) if current else 0
+        self.body_frames[body.name] = self.model.addFrame(
+            pin.Frame(body.name, current, parent_frame, body_placement, pin.FrameType.BODY)
+        )
+
+
+def build_multibody(osim: OsimModel) -> Multibody:
+    """The Pinocchio model of an OpenSim model, with its coordinate map.
+
+    Raises:
+        ModelError: the model's joints do not form a tree rooted at ground.
+
+    """
+    builder = _Builder(osim)
+    for joint in tree_order(osim.joints, osim.source):
+        builder.add(joint)
+    model = builder.model
+    if model.nq != model.nv:
+        msg = f'{osim.source}: internal error: Pinocchio model with nq {model.nq} != nv {model.nv}'
+        raise ModelError(msg)
+    coordinates = osim.coordinates
+    return Multibody(
+        model=model,
+        coordinates=tuple(c.name for c in coordinates),
+        ranges=np.array([c.range for c in coordinates], dtype=np.float64).reshape(-1, 2),
+        locked=np.array([c.locked for c in coordinates], dtype=bool),
+        drivers=np.array(builder.drivers, dtype=np.intp),
+        functions=tuple(builder.functions),
+        body_frames=builder.body_frames,
+    )
