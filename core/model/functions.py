@@ -147,7 +147,7 @@ class SimmSpline:
         else:
             cubic = 2.0 * c[i] + 6.0 * d[i] * dx
             line = np.zeros(x.shape)
-        return np.where(inside, cubic, line)
+        return np.asarray(np.where(inside, cubic, line), dtype=np.float64)
 
 
 def fmm_coefficients(

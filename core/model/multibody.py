@@ -87,9 +87,10 @@ class Multibody:
     def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
         """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""
         weighted = np.atleast_2d(tau_pin) * self.coupling(q)
-        tau = np.zeros((weighted.shape[0], self.nq))
-        np.add.at(tau, (slice(None), self.drivers), weighted)
-        return tau
+        # (nv, n) incidence of the dofs on their driving coordinates
+        incidence = np.zeros((len(self.drivers), self.nq))
+        incidence[np.arange(len(self.drivers)), self.drivers] = 1.0
+        return np.asarray(weighted @ incidence, dtype=np.float64)
 
 
 def _se3(rotation: FloatArray, translation: FloatArray) -> pin.SE3:

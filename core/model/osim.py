@@ -174,11 +174,13 @@ class _Reader:
         if kind in ('SimmSpline', 'NaturalCubicSpline', 'PiecewiseLinearFunction'):
             x = tuple(self.numbers(element, 'x', where).tolist())
             y = tuple(self.numbers(element, 'y', where).tolist())
-            cls = {'SimmSpline': SimmSpline, 'NaturalCubicSpline': NaturalSpline}.get(
-                kind, PiecewiseLinear
-            )
+            splines: dict[str, type[SimmSpline | NaturalSpline | PiecewiseLinear]] = {
+                'SimmSpline': SimmSpline,
+                'NaturalCubicSpline': NaturalSpline,
+                'PiecewiseLinearFunction': PiecewiseLinear,
+            }
             try:
-                return cls(x, y)
+                return splines[kind](x, y)
             except ValueError as err:
                 raise self.error(where, f'{kind}: {err}') from err
         raise self.error(where, f'unsupported function type {kind}')
