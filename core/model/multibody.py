@@ -45,6 +45,7 @@ class Multibody:
         drivers: (nv,) index of the coordinate that drives each Pinocchio dof.
         functions: for each Pinocchio dof, its function of the driving coordinate.
         body_frames: Pinocchio frame id of each body's own frame (origin and axes of the body).
+        rotational: (n,) true for a coordinate that drives a rotation (an angle, rad).
 
     """
 
@@ -55,6 +56,7 @@ class Multibody:
     drivers: IntArray
     functions: tuple[Function, ...]
     body_frames: dict[str, int]
+    rotational: npt.NDArray[np.bool_]
 
     @property
     def nq(self) -> int:
@@ -117,6 +119,7 @@ class _Builder:
         self.model.gravity = pin.Motion(np.concatenate([osim.gravity, np.zeros(3)]))
         self.index = {c.name: i for i, c in enumerate(osim.coordinates)}
         self.drivers: list[int] = []
+        self.rotation_drivers: list[int] = []
         self.functions: list[Function] = []
         # joint id and placement in it of each body frame
         self.bodies: dict[str, tuple[int, pin.SE3]] = {GROUND: (0, pin.SE3.Identity())}
@@ -142,6 +145,8 @@ class _Builder:
             name = f'{joint.name}_{axis.coordinate}_{"r" if rotating else "t"}{len(self.drivers)}'
             current = self.model.addJoint(current, kind(axis.axis), pending, name)
             self.drivers.append(self.index[axis.coordinate])
+            if rotating:
+                self.rotation_drivers.append(self.index[axis.coordinate])
             self.functions.append(axis.function)
             pending = pin.SE3.Identity()
         child_offset = _se3(joint.child.rotation, joint.child.translation)
@@ -179,4 +184,5 @@ def build_multibody(osim: OsimModel) -> Multibody:
         drivers=np.array(builder.drivers, dtype=np.intp),
         functions=tuple(builder.functions),
         body_frames=builder.body_frames,
+        rotational=np.isin(np.arange(len(coordinates)), builder.rotation_drivers),
     )
