@@ -40,8 +40,17 @@ demo: setup
 test: setup
 	$(PY) -m pytest -q tests
 
+# OpenSim, for the benchmarks' reference column only, in a venv of its own (optional:
+# the benchmarks say so and skip that column when it cannot be installed)
+$(VENV)-opensim/.ok:
+	$(PYTHON) -m venv $(VENV)-opensim
+	$(VENV)-opensim/bin/pip install --quiet --disable-pip-version-check opensim==4.6 && touch $@ \
+		|| echo 'opensim 4.6 could not be installed: benchmarks skip the OpenSim column'
+
 bench: setup
+	-$(MAKE) --no-print-directory $(VENV)-opensim/.ok
 	$(PY) bench/replay_record.py
+	$(PY) bench/inverse_dynamics.py
 
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream
@@ -55,4 +64,4 @@ lint: setup
 	cd build/mypy && $(abspath $(VENV))/bin/mypy --strict --ignore-missing-imports -p kinestream
 
 clean:
-	rm -rf build $(VENV) out
+	rm -rf build $(VENV) $(VENV)-opensim out

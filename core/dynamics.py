@@ -74,15 +74,19 @@ def inverse_dynamics(
         for load in loads
     ]
     tau_pin = np.empty_like(q_pin)
+    fext = pin.StdVec_Force()
+    fext.extend(pin.Force.Zero() for _ in range(model.njoints))
+    joints = sorted({frame.parentJoint for frame in frames})
     for i in range(q_pin.shape[0]):
-        fext = pin.StdVec_Force()
-        for _ in range(model.njoints):
-            fext.append(pin.Force.Zero())
-        if loads:
-            pin.forwardKinematics(model, data, q_pin[i])
-            for frame, wrench in zip(frames, wrenches, strict=True):
-                # oMi maps joint to ground: the joint-frame force is oMi^-1 of the ground one
-                oMi = data.oMi[frame.parentJoint]
-                fext[frame.parentJoint] += oMi.actInv(pin.Force(wrench[i]))
+        if not loads:
+            tau_pin[i] = pin.rnea(model, data, q_pin[i], v_pin[i], a_pin[i])
+            continue
+        pin.forwardKinematics(model, data, q_pin[i])
+        for joint in joints:
+            fext[joint] = pin.Force.Zero()
+        for frame, wrench in zip(frames, wrenches, strict=True):
+            # oMi maps joint to ground: the joint-frame force is oMi^-1 of the ground one
+            oMi = data.oMi[frame.parentJoint]
+            fext[frame.parentJoint] += oMi.actInv(pin.Force(wrench[i]))
         tau_pin[i] = pin.rnea(model, data, q_pin[i], v_pin[i], a_pin[i], fext)
     return multibody.generalized(q, tau_pin)

@@ -1,0 +1,125 @@
+"""Inverse dynamics of subject01 walk1: time per frame beside OpenSim's InverseDynamicsTool.
+
+Prints, in one run: our whole tool (read, pad, filter, differentiate, RNEA) per
+frame over the 73 frames of OpenSim's ID output, the RNEA alone per frame, and
+OpenSim 4.6's InverseDynamicsTool on the same frames, run from the optional
+bench venv (.venv-opensim, made by `make bench`; skipped when absent). Then the
+largest difference per coordinate to OpenSim's outputs. Target: >= 100 x faster per frame.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from kinestream.core.dynamics import inverse_dynamics
+from kinestream.core.id_tool import run_inverse_dynamics, smoothed_trajectory
+from kinestream.core.model.external_loads import body_loads, read_external_loads
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.opensim_files import read_table
+
+ROOT = Path(__file__).parents[1]
+DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data')) / 'opensim'
+FOLDER = DATA / 'gait2392_id'
+OPENSIM_PYTHON = Path(
+    os.environ.get('KINESTREAM_OPENSIM_PYTHON', ROOT / '.venv-opensim' / 'bin' / 'python')
+)
+REPEAT = 20
+
+
+def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def opensim_seconds() -> dict[str, object] | None:
+    if not OPENSIM_PYTHON.exists():
+        return None
+    result = subprocess.run(
+        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / 'opensim_id.py'), str(FOLDER)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    if result.returncode:
+        print(f'OpenSim run failed: {result.stderr[-500:]}')
+        return None
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    multibody = build_multibody(read_osim(FOLDER / 'OutputReference' / 'subject01_simbody.osim'))
+    loads = read_external_loads(FOLDER / 'subject01_walk1_grf.xml')
+
+    def tool() -> tuple[np.ndarray, np.ndarray]:
+        return run_inverse_dynamics(
+            multibody, read_table(FOLDER / 'subject01_walk1_ik.mot'), loads, start=0.4, end=1.6
+        )
+
+    times, tau = tool()
+    frames = len(times)
+    tool_s = best_of(tool)
+    trajectory = smoothed_trajectory(multibody, read_table(FOLDER / 'subject01_walk1_ik.mot'))
+    keep = (trajectory.times >= 0.4 - 1e-9) & (trajectory.times <= 1.6 + 1e-9)
+    applied = body_loads(loads, trajectory.times[keep])
+    rnea_s = best_of(
+        lambda: inverse_dynamics(
+            multibody, trajectory.q[keep], trajectory.u[keep], trajectory.udot[keep], applied
+        )
+    )
+    print(
+        f'subject01 walk1, {frames} frames, {multibody.nq} coordinates ({multibody.model.nv} Pinocchio dofs)'
+    )
+    print(
+        f'kinestream ID tool (filter + derivatives + RNEA): {tool_s / frames * 1e6:8.1f} us/frame'
+    )
+    print(
+        f'kinestream RNEA with GRF alone:                   {rnea_s / frames * 1e6:8.1f} us/frame'
+    )
+    opensim = opensim_seconds()
+    if opensim is None:
+        print(
+            f'OpenSim: not run ({OPENSIM_PYTHON} absent; `make bench` makes it with pip install opensim)'
+        )
+    else:
+        per_frame = float(opensim['seconds']) / int(opensim['frames'])
+        print(
+            f'OpenSim {opensim["version"]} InverseDynamicsTool:         {per_frame * 1e6:8.1f} us/frame'
+        )
+        print(
+            f'speed-up, tool vs tool: {per_frame / (tool_s / frames):6.0f} x;  RNEA vs tool: '
+            f'{per_frame / (rnea_s / frames):6.0f} x  (target >= 100 x)'
+        )
+    print('\nlargest difference per coordinate (N m; N for pelvis translations):')
+    references = {
+        'OpenSim 4.6': read_table(DATA / 'opensim_run_inverse_dynamics.sto'),
+        'reference 2017': read_table(
+            FOLDER / 'OutputReference' / 'ResultsInverseDynamics' / 'InverseDynamicsOutput.sto'
+        ),
+    }
+    print(f'{"coordinate":<20}' + ''.join(f'{k:>16}' for k in references) + f'{"rms 2017":>12}')
+    for i, name in enumerate(multibody.coordinates):
+        column = f'{name}_moment' if multibody.rotational[i] else f'{name}_force'
+        errors = [tau[:, i] - table.column(column) for table in references.values()]
+        print(
+            f'{name:<20}'
+            + ''.join(f'{np.abs(e).max():16.4f}' for e in errors)
+            + f'{np.sqrt(np.mean(errors[1] ** 2)):12.4f}'
+        )
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
