@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.id_tool import run_inverse_dynamics, smoothed_trajectory
 from kinestream.core.model.external_loads import body_loads, read_external_loads
@@ -80,7 +79,8 @@ def main() -> int:
         )
     )
     print(
-        f'subject01 walk1, {frames} frames, {multibody.nq} coordinates ({multibody.model.nv} Pinocchio dofs)'
+        f'subject01 walk1, {frames} frames, {multibody.nq} coordinates '
+        f'({multibody.model.nv} Pinocchio dofs)'
     )
     print(
         f'kinestream ID tool (filter + derivatives + RNEA): {tool_s / frames * 1e6:8.1f} us/frame'
@@ -91,12 +91,14 @@ def main() -> int:
     opensim = opensim_seconds()
     if opensim is None:
         print(
-            f'OpenSim: not run ({OPENSIM_PYTHON} absent; `make bench` makes it with pip install opensim)'
+            f'OpenSim: not run ({OPENSIM_PYTHON} absent; '
+            '`make bench` makes it with pip install opensim)'
         )
     else:
         per_frame = float(opensim['seconds']) / int(opensim['frames'])
         print(
-            f'OpenSim {opensim["version"]} InverseDynamicsTool:         {per_frame * 1e6:8.1f} us/frame'
+            f'OpenSim {opensim["version"]} InverseDynamicsTool:'
+            f'         {per_frame * 1e6:8.1f} us/frame'
         )
         print(
             f'speed-up, tool vs tool: {per_frame / (tool_s / frames):6.0f} x;  RNEA vs tool: '
