@@ -59,8 +59,12 @@ class Table:
 
     @property
     def in_degrees(self) -> bool:
-        """Whether the rotational columns are in degrees (header ``inDegrees``)."""
-        return self.header.get('inDegrees', 'no').strip().lower() == 'yes'
+        """Whether the rotational columns are in degrees (header ``inDegrees``).
+
+        Old SIMM motion files (``datacolumns`` header, no ``inDegrees``) are in degrees.
+        """
+        default = 'yes' if 'datacolumns' in self.header else 'no'
+        return self.header.get('inDegrees', default).strip().lower() == 'yes'
 
     def column(self, name: str) -> FloatArray:
         """(N,) values of one column, by name."""

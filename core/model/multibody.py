@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 from kinestream.core.errors import ModelError
-from kinestream.core.model.functions import Constant, Function, Multiplier
+from kinestream.core.model.functions import Constant, Function, Linear, Multiplier
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
 
 if TYPE_CHECKING:
@@ -46,6 +46,7 @@ class Multibody:
         functions: for each Pinocchio dof, its function of the driving coordinate.
         body_frames: Pinocchio frame id of each body's own frame (origin and axes of the body).
         rotational: (n,) true for a coordinate that drives a rotation (an angle, rad).
+        coupled: the Pinocchio dofs that are not simply equal to their coordinate.
 
     """
 
@@ -57,6 +58,7 @@ class Multibody:
     functions: tuple[Function, ...]
     body_frames: dict[str, int]
     rotational: npt.NDArray[np.bool_]
+    coupled: tuple[int, ...]
 
     @property
     def nq(self) -> int:
@@ -71,10 +73,11 @@ class Multibody:
         u = np.zeros_like(q) if u is None else np.atleast_2d(u)
         udot = np.zeros_like(q) if udot is None else np.atleast_2d(udot)
         x, xd, xdd = q[:, self.drivers], u[:, self.drivers], udot[:, self.drivers]
-        q_pin = np.empty_like(x)
-        v_pin = np.empty_like(x)
-        a_pin = np.empty_like(x)
-        for k, function in enumerate(self.functions):
+        q_pin = x.copy()
+        v_pin = xd.copy()
+        a_pin = xdd.copy()
+        for k in self.coupled:
+            function = self.functions[k]
             d1 = function(x[:, k], 1)
             q_pin[:, k] = function(x[:, k])
             v_pin[:, k] = d1 * xd[:, k]
@@ -84,7 +87,10 @@ class Multibody:
     def coupling(self, q: FloatArray) -> FloatArray:
         """(F, nv) df_k/dq of each Pinocchio dof with respect to its driving coordinate."""
         x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
-        return np.stack([f(x[:, k], 1) for k, f in enumerate(self.functions)], axis=1)
+        slopes = np.ones_like(x)
+        for k in self.coupled:
+            slopes[:, k] = self.functions[k](x[:, k], 1)
+        return slopes
 
     def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
         """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""
@@ -185,4 +191,5 @@ def build_multibody(osim: OsimModel) -> Multibody:
         functions=tuple(builder.functions),
         body_frames=builder.body_frames,
         rotational=np.isin(np.arange(len(coordinates)), builder.rotation_drivers),
+        coupled=tuple(k for k, f in enumerate(builder.functions) if f != Linear(1.0, 0.0)),
     )

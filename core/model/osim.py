@@ -166,8 +166,10 @@ class _Reader:
             inner = element.find('function')
             if inner is None or len(inner) != 1:
                 self.fail(where, 'MultiplierFunction without one inner <function>')
-            return Multiplier(
-                float(self.text(element, 'scale', where, '1')), self.function(inner[0], where)
+            return simplified(
+                Multiplier(
+                    float(self.text(element, 'scale', where, '1')), self.function(inner[0], where)
+                )
             )
         if kind == 'PolynomialFunction':
             return Polynomial(tuple(self.numbers(element, 'coefficients', where).tolist()))
@@ -184,6 +186,16 @@ class _Reader:
             except ValueError as err:
                 raise self.error(where, f'{kind}: {err}') from err
         raise self.error(where, f'unsupported function type {kind}')
+
+
+def simplified(function: Multiplier) -> Function:
+    """A multiplier of a constant or linear function as that function, scaled."""
+    inner, scale = function.function, function.scale
+    if isinstance(inner, Constant):
+        return Constant(scale * inner.value)
+    if isinstance(inner, Linear):
+        return Linear(scale * inner.slope, scale * inner.intercept)
+    return function
 
 
 def rotation_xyz(angles: FloatArray) -> FloatArray:

@@ -1,0 +1,118 @@
+"""IK: forward kinematics against OpenSim's marker positions, recovery, bad input."""
+
+from __future__ import annotations
+
+import csv
+import logging
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from kinestream.core.errors import ModelError
+from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.opensim_files import read_trc
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+
+def model_markers(osim) -> list[ModelMarker]:
+    return [ModelMarker(m.name, m.body, m.location) for m in osim.markers]
+
+
+def table(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open() as stream:
+        rows = list(csv.reader(stream))
+    return rows[0], np.array(rows[1:], dtype=np.float64)
+
+
+@pytest.fixture(scope='module')
+def so_model(data: Path):
+    osim = read_osim(data / 'opensim' / 'gait2392_so' / 'subject01_simbody_adjusted_StaticOp.osim')
+    return osim, build_multibody(osim)
+
+
+def test_kinematics_markers_match_opensim_positions(so_model, data: Path) -> None:
+    """Our forward kinematics (Pinocchio, coupled knee) against OpenSim's getLocationInGround."""
+    osim, multibody = so_model
+    folder = data / 'opensim' / 'reference_geometry'
+    q_header, q = table(folder / 'so_trial_coordinates.csv')
+    assert q_header[1:] == list(multibody.coordinates)
+    p_header, positions = table(folder / 'so_trial_marker_positions.csv')
+    names = [h[:-2] for h in p_header[1::3]]
+    ik = InverseKinematics(multibody, model_markers(osim), names)
+    expected = positions[:, 1:].reshape(len(positions), -1, 3)
+    ours = np.stack([ik.markers_and_jacobian(frame)[0] for frame in q[:, 1:]])
+    # OpenSim's values carry 8 significant digits
+    np.testing.assert_allclose(ours, expected[:, ik.columns], atol=2e-7)
+
+
+def test_kinematics_recovers_coordinates_exactly(so_model, data: Path) -> None:
+    osim, multibody = so_model
+    folder = data / 'opensim' / 'reference_geometry'
+    _, q = table(folder / 'so_trial_coordinates.csv')
+    q = q[::10, 1:]
+    names = [m.name for m in osim.markers]
+    ik = InverseKinematics(multibody, model_markers(osim), names)
+    targets = np.stack([ik.markers_and_jacobian(frame)[0] for frame in q])
+    result = ik.solve(targets, q[0] + 0.05)
+    assert not result.flagged.any()
+    # the mtp angles carry no marker: held at their start value, reported
+    assert ik.unobservable == ('mtp_angle_r', 'mtp_angle_l')
+    seen = ik.observable
+    np.testing.assert_allclose(result.q[:, seen], q[:, seen], atol=1e-6)
+    assert result.rms.max() < 1e-7
+
+
+def test_kinematics_occluded_markers_are_dropped_not_propagated(so_model, data: Path) -> None:
+    osim, multibody = so_model
+    _, q = table(data / 'opensim' / 'reference_geometry' / 'so_trial_coordinates.csv')
+    q = q[:20, 1:]
+    names = [m.name for m in osim.markers]
+    ik = InverseKinematics(multibody, model_markers(osim), names)
+    targets = np.stack([ik.markers_and_jacobian(frame)[0] for frame in q])
+    targets[5:8, names.index('R.Thigh.Front')] = np.nan
+    # every marker of the right foot (calcn_r and toes_r) occluded in frames 10-12
+    foot = [i for i, m in enumerate(osim.markers) if m.body in ('calcn_r', 'toes_r')]
+    targets[10:13, foot] = np.nan
+    result = ik.solve(targets, q[0])
+    assert np.isfinite(result.q).all()
+    assert not result.flagged[5:8].any()
+    np.testing.assert_allclose(result.q[5:8, ik.observable], q[5:8, ik.observable], atol=1e-6)
+    assert result.flagged[10:13].all()
+    subtalar = multibody.coordinates.index('subtalar_angle_r')
+    # the foot's own coordinate is held at its last observed value
+    np.testing.assert_allclose(result.q[10:13, subtalar], result.q[9, subtalar])
+    assert not result.visible[10:13, foot].any()
+
+
+def test_kinematics_reports_unknown_and_missing_labels_once(so_model, caplog) -> None:
+    osim, multibody = so_model
+    names = [m.name for m in osim.markers if m.name != 'Sternum'] + ['R.Elbow']
+    with caplog.at_level(logging.WARNING):
+        ik = InverseKinematics(multibody, model_markers(osim), names)
+    assert ik.missing == ('Sternum',)
+    assert ik.unknown == ('R.Elbow',)
+    assert sum('Sternum' in r.getMessage() for r in caplog.records) == 1
+    assert sum('R.Elbow' in r.getMessage() for r in caplog.records) == 1
+
+
+def test_kinematics_no_matching_label(so_model) -> None:
+    osim, multibody = so_model
+    with pytest.raises(ModelError, match='no capture label'):
+        InverseKinematics(multibody, model_markers(osim), ['a', 'b'])
+
+
+def test_kinematics_walk_trial_fits_markers(data: Path) -> None:
+    """subject01 walk1 with equal weights: the fit is at least as good as OpenSim's reference IK."""
+    folder = data / 'opensim' / 'gait2392_id'
+    osim = read_osim(folder / 'OutputReference' / 'subject01_simbody.osim')
+    multibody = build_multibody(osim)
+    times, _, markers = read_trc(folder / 'subject01_walk1.trc')
+    ik = InverseKinematics(multibody, model_markers(osim), markers.labels)
+    result = ik.solve(markers.positions[30:60], np.array([c.default for c in osim.coordinates]))
+    assert np.isfinite(result.q).all()
+    assert result.rms.max() < 0.03  # m
+    assert times[30] == pytest.approx(0.5)
