@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ForcePlateFrame.msg"
   "msg/AnalogFrame.msg"
   "msg/ReplayStatus.msg"
+  "msg/JointKinematics.msg"
   "srv/Seek.srv"
   DEPENDENCIES std_msgs
 )

@@ -1,0 +1,91 @@
+"""Force-plate wrenches as loads on the bodies they are assigned to.
+
+A plate's force and moment are given about a reference point of the lab frame:
+the lab origin for ground-reaction tables (type 0) and the plate centre (mean
+of its corners) for C3D plates. A plate-to-body assignment says which body
+each plate pushes; force samples are interpolated linearly to the times of
+the kinematic frames (time axis 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from kinestream.core.dynamics import BodyLoad
+from kinestream.core.errors import ModelError
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    import numpy.typing as npt
+
+    FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class PlateSamples:
+    """One plate over S samples: times (S,) s, force (S, 3) N, moment (S, 3) N m about ``point``."""
+
+    name: str
+    times: FloatArray
+    force: FloatArray
+    moment: FloatArray
+    point: FloatArray
+
+
+def reference_point(plate_type: int, corners: FloatArray) -> FloatArray:
+    """Point (3,) the moments of a plate are about, m: lab origin (type 0) or plate centre."""
+    if plate_type == 0 or corners.size == 0:
+        return np.zeros(3)
+    return np.asarray(np.asarray(corners, dtype=np.float64).reshape(4, 3).mean(axis=0))
+
+
+def parse_assignment(entries: Sequence[str]) -> dict[str, str]:
+    """``['1=calcn_l', '2=calcn_r']`` as {plate name: body}.
+
+    Raises:
+        ModelError: an entry is not ``plate=body``.
+
+    """
+    assignment = {}
+    for entry in entries:
+        plate, sep, body = entry.partition('=')
+        if not sep or not plate.strip() or not body.strip():
+            msg = f'plate assignment {entry!r}: expected plate=body, e.g. 1=calcn_l'
+            raise ModelError(msg)
+        assignment[plate.strip()] = body.strip()
+    return assignment
+
+
+def plate_loads(
+    plates: Sequence[PlateSamples], assignment: Mapping[str, str], times: FloatArray
+) -> list[BodyLoad]:
+    """Loads at ``times`` (F,) of the assigned plates; zero outside a plate's samples.
+
+    Plates without a body in ``assignment`` are left out (the caller reports them).
+    """
+    loads = []
+    for plate in plates:
+        body = assignment.get(plate.name)
+        if body is None or plate.times.size == 0:
+            continue
+        inside = (times >= plate.times[0]) & (times <= plate.times[-1])
+        force = np.stack(
+            [np.interp(times, plate.times, plate.force[:, k]) for k in range(3)], axis=1
+        )
+        moment = np.stack(
+            [np.interp(times, plate.times, plate.moment[:, k]) for k in range(3)], axis=1
+        )
+        force[~inside] = 0.0
+        moment[~inside] = 0.0
+        loads.append(
+            BodyLoad(
+                body=body,
+                force=force,
+                point=np.broadcast_to(plate.point, force.shape).copy(),
+                torque=moment,
+            )
+        )
+    return loads

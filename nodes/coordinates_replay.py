@@ -1,0 +1,150 @@
+"""Coordinate replay node: an OpenSim coordinates file (.mot/.sto) as kinematics topics.
+
+The coordinates are smoothed and differentiated as OpenSim's inverse dynamics
+tool does (``cutoff`` Hz, 6 by default; 0 for none), then published frame by
+frame on the file's timeline, so that inverse dynamics can run from OpenSim's
+IK results. With ``grf`` (a ground-reaction .mot), the plates are published
+too, each frame carrying the GRF samples of its interval.
+
+Parameters: ``file``, ``model`` (.osim: coordinate names and which are
+angles), ``grf``, ``cutoff``, ``rate``, ``loop``, ``first_frame``,
+``last_frame``, ``start_paused``, ``frame_id`` (default ``ground``),
+``wait_for_subscribers``, ``wait_topics``, ``wait_timeout``, ``exit_on_finish``.
+
+Topics: ``kinematics/joint_states`` (sensor_msgs/JointState),
+``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics),
+``mocap/force_plates`` (with ``grf``), ``kinematics/replay_status``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from kinestream.core.capture import Capture, Markers
+from kinestream.core.errors import KinestreamError
+from kinestream.core.id_tool import smoothed_trajectory
+from kinestream.core.mocap_messages import force_plate_frame
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.opensim_files import grf_force_plates, read_table
+from kinestream.nodes.joint_messages import joint_kinematics, joint_state
+from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from rclpy.publisher import Publisher
+
+
+class CoordinateReplay(Node):
+    """Publishes a coordinates file; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('coordinate_replay', **kwargs)
+        file = str(self.declare_parameter('file', '').value)
+        model = str(self.declare_parameter('model', '').value)
+        grf = str(self.declare_parameter('grf', '').value)
+        cutoff = float(self.declare_parameter('cutoff', 6.0).value)
+        options = StreamOptions(
+            rate=float(self.declare_parameter('rate', 1.0).value),
+            loop=bool(self.declare_parameter('loop', False).value),
+            first=int(self.declare_parameter('first_frame', 0).value),
+            last=int(self.declare_parameter('last_frame', -1).value),
+            start_paused=bool(self.declare_parameter('start_paused', False).value),
+            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_topics=tuple(
+                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
+            ),
+            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
+        if not file or not model:
+            msg = 'parameters file and model: give a coordinates .mot/.sto and its .osim model'
+            raise KinestreamError(msg)
+        self.multibody = build_multibody(read_osim(model))
+        table = read_table(file)
+        trajectory = smoothed_trajectory(self.multibody, table, cutoff=cutoff or None)
+        pad = (len(trajectory.times) - len(table.times)) // 2
+        span = slice(pad, pad + len(table.times))
+        self.times = trajectory.times[span]
+        self.q, self.u, self.udot = trajectory.q[span], trajectory.u[span], trajectory.udot[span]
+        if not np.isfinite(self.q).all():
+            msg = f'{file}: NaN or infinite coordinates'
+            raise KinestreamError(msg)
+        qos = data_qos(options.rate)
+        self._states = self.create_publisher(JointState, 'kinematics/joint_states', qos)
+        self._kinematics = self.create_publisher(
+            JointKinematics, 'kinematics/joint_kinematics', qos
+        )
+        self._capture: Capture | None = None
+        self._plates = None
+        if grf:
+            self._capture = Capture(
+                source=Path(grf),
+                point_rate=1.0 / float(np.median(np.diff(self.times))),
+                first_frame=0,
+                frame_times=self.times,
+                markers=Markers(
+                    labels=(),
+                    positions=np.zeros((len(self.times), 0, 3)),
+                    residuals=np.zeros((len(self.times), 0)),
+                ),
+                force_plates=grf_force_plates(read_table(grf), self.times),
+                analogs=None,
+            )
+            self._plates = self.create_publisher(ForcePlateFrame, 'mocap/force_plates', qos)
+        publishers: list[Publisher[Any]] = [self._states, self._kinematics]
+        if self._plates is not None:
+            publishers.append(self._plates)
+        self.streamer = Streamer(
+            self,
+            source=file,
+            times=self.times.tolist(),
+            emit=self._frame,
+            publishers=publishers,
+            options=options,
+            status_topic='kinematics/replay_status',
+        )
+        self.get_logger().info(
+            f'{file}: {len(self.times)} frames of {self.multibody.nq} coordinates'
+            f'{", with ground reactions" if grf else ""}; rate {options.rate:g}'
+        )
+        self.streamer.start()
+
+    def _frame(self, index: int) -> Iterator[tuple[Publisher[Any], Any]]:
+        t = float(self.times[index])
+        names = self.multibody.coordinates
+        if self._plates is not None and self._capture is not None:
+            yield self._plates, force_plate_frame(self._capture, index, self._frame_id)
+        yield (
+            self._states,
+            joint_state(t, self._frame_id, names, position=self.q[index], velocity=self.u[index]),
+        )
+        yield (
+            self._kinematics,
+            joint_kinematics(
+                t, self._frame_id, names, (self.q[index], self.u[index], self.udot[index])
+            ),
+        )
+
+    def destroy_node(self) -> None:
+        """Stop streaming, then destroy the node."""
+        self.streamer.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the coordinate replay until shut down; 1 on a bad file or parameter."""
+    return run_stream_node(CoordinateReplay, 'coordinate_replay', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

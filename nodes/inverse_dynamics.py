@@ -1,0 +1,210 @@
+"""Inverse dynamics node: kinematics and force plates in, generalized forces out.
+
+Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
+and ``mocap/force_plates``; each kinematic frame is matched by stamp to the
+plate samples around it (linear interpolation). A frame waits for the plate
+data that covers its time; when the plate stream is silent for
+``plate_timeout`` s, waiting frames are solved without ground reactions and
+flagged (logged). Publishes ``dynamics/joint_torques`` (sensor_msgs/JointState
+efforts: N m, N for translations, every coordinate) and ``dynamics/residuals``
+(the root joint's coordinates only: the residual loads).
+
+Parameters: ``model`` (.osim), ``loads`` (an ExternalLoads .xml: its force
+identifiers name the plates, ``ground_force_v`` -> plate ``ground``) or
+``plates`` (['1=calcn_l', '2=calcn_r']), ``plate_timeout`` (s), ``use_plates``
+(false: no ground reactions at all).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import rclpy
+from kinestream.core.dynamics import inverse_dynamics
+from kinestream.core.errors import KinestreamError
+from kinestream.core.model.external_loads import read_external_loads
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.plates import PlateSamples, parse_assignment, plate_loads, reference_point
+from kinestream.nodes.joint_messages import joint_state, stamp_seconds
+from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+if TYPE_CHECKING:
+    from kinestream.core.model.external_loads import ExternalLoads
+
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+OUTPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+)
+PLATE_HISTORY = 2.0  # s of plate samples kept
+
+
+def assignment_from_loads(loads: ExternalLoads) -> dict[str, str]:
+    """Plate names (force identifier without ``force_v``) to bodies, from an ExternalLoads file."""
+    return {f.force.removesuffix('force_v').rstrip('_'): f.body for f in loads.forces}
+
+
+class InverseDynamicsNode(Node):
+    """Computes generalized forces; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('inverse_dynamics', **kwargs)
+        model = str(self.declare_parameter('model', '').value)
+        loads = str(self.declare_parameter('loads', '').value)
+        plates: list[str] = (
+            self.declare_parameter('plates', Parameter.Type.STRING_ARRAY).value or []
+        )
+        self._timeout = float(self.declare_parameter('plate_timeout', 1.0).value)
+        self._use_plates = bool(self.declare_parameter('use_plates', True).value)
+        if not model:
+            msg = 'parameter model: give the .osim model'
+            raise KinestreamError(msg)
+        osim = read_osim(model)
+        self.multibody = build_multibody(osim)
+        self.assignment = assignment_from_loads(read_external_loads(loads)) if loads else {}
+        self.assignment.update(parse_assignment(plates))
+        self._pending: deque[JointKinematics] = deque()
+        self._plates: dict[str, deque[PlateSamples]] = {}
+        self._last_plate_wall = time.monotonic()
+        self._plate_end = -np.inf
+        self._unassigned: set[str] = set()
+        self.frames = 0
+        self.frames_without_plates = 0
+        # the residual loads: the coordinates of the joint(s) between ground and the model
+        root = [c.name for j in osim.joints if j.parent.body == 'ground' for c in j.coordinates]
+        self._root = [self.multibody.coordinates.index(c) for c in root]
+        self._torques = self.create_publisher(JointState, 'dynamics/joint_torques', OUTPUT_QOS)
+        self._residuals = self.create_publisher(JointState, 'dynamics/residuals', OUTPUT_QOS)
+        self.create_subscription(
+            JointKinematics, 'kinematics/joint_kinematics', self._on_kinematics, INPUT_QOS
+        )
+        if self._use_plates:
+            self.create_subscription(
+                ForcePlateFrame, 'mocap/force_plates', self._on_plates, INPUT_QOS
+            )
+        self.create_timer(0.05, self._on_timer)
+
+    def _on_plates(self, message: ForcePlateFrame) -> None:
+        self._last_plate_wall = time.monotonic()
+        start = stamp_seconds(message.header)
+        times = start + np.arange(message.samples) / message.sample_rate
+        for plate in message.plates:
+            if plate.name not in self.assignment:
+                if plate.name not in self._unassigned:
+                    self._unassigned.add(plate.name)
+                    self.get_logger().warning(
+                        f'mocap/force_plates: plate {plate.name!r} has no body assigned; ignored'
+                    )
+                continue
+            samples = PlateSamples(
+                name=plate.name,
+                times=times,
+                force=np.asarray(plate.force).reshape(-1, 3),
+                moment=np.asarray(plate.moment).reshape(-1, 3),
+                point=reference_point(plate.type, np.asarray(plate.corners)),
+            )
+            history = self._plates.setdefault(plate.name, deque())
+            history.append(samples)
+            while len(history) > 1 and (
+                not history[0].times.size or history[0].times[-1] < times[-1] - PLATE_HISTORY
+            ):
+                history.popleft()
+        if times.size:
+            self._plate_end = max(self._plate_end, float(times[-1]))
+        self._process(stale=False)
+
+    def _on_kinematics(self, message: JointKinematics) -> None:
+        if list(message.name) != list(self.multibody.coordinates):
+            self.get_logger().error(
+                "kinematics/joint_kinematics: coordinate names differ from the model's; "
+                'frame dropped',
+                throttle_duration_sec=5.0,
+            )
+            return
+        self._pending.append(message)
+        self._process(stale=False)
+
+    def _on_timer(self) -> None:
+        stale = time.monotonic() - self._last_plate_wall > self._timeout
+        self._process(stale=stale)
+
+    def _process(self, *, stale: bool) -> None:
+        while self._pending:
+            message = self._pending[0]
+            t = stamp_seconds(message.header)
+            covered = not self._use_plates or t <= self._plate_end
+            if not covered and not stale:
+                return
+            self._pending.popleft()
+            self._solve(message, with_plates=covered)
+
+    def _solve(self, message: JointKinematics, *, with_plates: bool) -> None:
+        t = stamp_seconds(message.header)
+        q = np.asarray(message.position)[None, :]
+        u = np.asarray(message.velocity)[None, :]
+        udot = np.asarray(message.acceleration)[None, :]
+        loads = []
+        if with_plates and self._use_plates:
+            merged = []
+            for name, history in self._plates.items():
+                parts = [p for p in history if p.times.size]
+                if parts:
+                    merged.append(
+                        PlateSamples(
+                            name=name,
+                            times=np.concatenate([p.times for p in parts]),
+                            force=np.concatenate([p.force for p in parts]),
+                            moment=np.concatenate([p.moment for p in parts]),
+                            point=parts[-1].point,
+                        )
+                    )
+            loads = plate_loads(merged, self.assignment, np.array([t]))
+        elif self._use_plates:
+            self.frames_without_plates += 1
+            self.get_logger().warning(
+                f't = {t:.3f} s: no force-plate data (stream silent for {self._timeout} s); '
+                'solved without ground reactions',
+                throttle_duration_sec=5.0,
+            )
+        tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
+        frame_id = message.header.frame_id
+        names = self.multibody.coordinates
+        self._torques.publish(joint_state(t, frame_id, names, effort=tau))
+        self._residuals.publish(
+            joint_state(t, frame_id, [names[i] for i in self._root], effort=tau[self._root])
+        )
+        self.frames += 1
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the inverse dynamics node until shut down; 1 on a bad model or parameter."""
+    rclpy.init(args=args)
+    try:
+        node = InverseDynamicsNode()
+    except KinestreamError as err:
+        print(f'inverse_dynamics: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
