@@ -32,10 +32,17 @@ $(VENV)/.kinestream: $(VENV)/.msgs pyproject.toml
 
 setup: $(VENV)/.kinestream
 
+WALK := $(DATA)/opensim/gait2392_id
+
 demo: setup
 	mkdir -p $(DEMO_DIR)
 	$(PY) launch_scripts/replay_c3d.py --c3d $(DATA)/custom/ChgtDirection04.c3d --rate 0 \
 		--record $(DEMO_DIR)/ChgtDirection04_$$(date +%Y%m%d_%H%M%S) --summary
+	$(PY) launch_scripts/gait_pipeline.py --model $(WALK)/OutputReference/subject01_simbody.osim \
+		--coordinates $(WALK)/subject01_walk1_ik.mot --grf $(WALK)/subject01_walk1_grf.mot \
+		--loads $(WALK)/subject01_walk1_grf.xml --rate 0 \
+		--record $(DEMO_DIR)/subject01_walk1_id_$$(date +%Y%m%d_%H%M%S) --summary \
+		--compare $(DATA)/opensim/opensim_run_inverse_dynamics.sto
 
 test: setup
 	$(PY) -m pytest -q tests

@@ -171,18 +171,20 @@ def run_stream_graph(
     parameters: dict[str, object],
     status_topic: str,
     recorder: Mapping[str, object] | None = None,
+    nodes: Mapping[str, Mapping[str, object]] | None = None,
 ) -> int:
     """Run a streaming node (``replay``, ``player``), with a recorder when ``args.record``.
 
     With a recording, the graph is done when the recorder has every message the
     streamer reports and has closed the bag; without, when the streamer finishes.
+    ``nodes`` are more node modules to run meanwhile (module: parameters).
     Returns the exit code (130 on Ctrl-C) and prints the bag summary when asked.
     """
     streamer = {
+        'wait_for_subscribers': 1 if args.record else 0,
         **parameters,
         'rate': args.rate,
         'loop': args.loop,
-        'wait_for_subscribers': 1 if args.record else 0,
         'exit_on_finish': not args.record and not args.loop,
     }
     with NodeProcesses(discovery_range=args.discovery_range) as graph:
@@ -198,6 +200,8 @@ def run_stream_graph(
                         **(recorder or {}),
                     },
                 )
+            for name, node_parameters in (nodes or {}).items():
+                graph.start(name, name, node_parameters)
             graph.start(module, module, streamer)
             code = graph.finish(main='recorder' if args.record else module)
         except KeyboardInterrupt:

@@ -96,6 +96,11 @@ class InverseDynamicsNode(Node):
     def _on_plates(self, message: ForcePlateFrame) -> None:
         self._last_plate_wall = time.monotonic()
         start = stamp_seconds(message.header)
+        if message.samples == 0:
+            # a frame without samples (the plates stopped recording): nothing to wait for up to it
+            self._plate_end = max(self._plate_end, start)
+            self._process(stale=False)
+            return
         times = start + np.arange(message.samples) / message.sample_rate
         for plate in message.plates:
             if plate.name not in self.assignment:
@@ -114,12 +119,9 @@ class InverseDynamicsNode(Node):
             )
             history = self._plates.setdefault(plate.name, deque())
             history.append(samples)
-            while len(history) > 1 and (
-                not history[0].times.size or history[0].times[-1] < times[-1] - PLATE_HISTORY
-            ):
+            while len(history) > 1 and history[0].times[-1] < times[-1] - PLATE_HISTORY:
                 history.popleft()
-        if times.size:
-            self._plate_end = max(self._plate_end, float(times[-1]))
+        self._plate_end = max(self._plate_end, float(times[-1]))
         self._process(stale=False)
 
     def _on_kinematics(self, message: JointKinematics) -> None:

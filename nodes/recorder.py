@@ -18,6 +18,9 @@ Parameters
     finish_on_status: a kinestream_msgs/ReplayStatus topic; once it reports
         FINISHED and every topic it lists has been recorded as many times as it
         says, the recorder closes the bag and exits.
+    finish_derived: ['derived=source', ...]: topics computed from a replayed one
+        (one message per source message) that must also be complete, e.g.
+        '/dynamics/joint_torques=/kinematics/joint_kinematics'.
 
 Subscriptions are raw (no deserialisation), reliable when every publisher is,
 KEEP_ALL; the offered QoS and type hash of the publishers go to the metadata.
@@ -71,6 +74,9 @@ class Recorder(Node):
         discovery_period = float(self.declare_parameter('discovery_period', 0.1).value)
         self._log_time = str(self.declare_parameter('log_time', 'header').value)
         status_topic = str(self.declare_parameter('finish_on_status', '').value)
+        derived: list[str] = (
+            self.declare_parameter('finish_derived', Parameter.Type.STRING_ARRAY).value or []
+        )
         if not output:
             msg = 'parameter output: empty; give the bag directory to create'
             raise KinestreamError(msg)
@@ -91,6 +97,13 @@ class Recorder(Node):
         self.counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._target: dict[str, int] | None = None
+        self._derived = {}
+        for entry in derived:
+            result, sep, source = entry.partition('=')
+            if not sep:
+                msg = f'parameter finish_derived: {entry!r}, expected derived_topic=source_topic'
+                raise KinestreamError(msg)
+            self._derived[self.resolve_topic_name(result)] = self.resolve_topic_name(source)
         self.done = threading.Event()
         if status_topic:
             self.create_subscription(ReplayStatus, status_topic, self._on_status, STATUS_QOS)
@@ -174,6 +187,9 @@ class Recorder(Node):
     def _on_status(self, status: ReplayStatus) -> None:
         if status.state == ReplayStatus.FINISHED:
             self._target = dict(zip(status.topics, status.message_counts, strict=True))
+            for derived, source in self._derived.items():
+                if source in self._target:
+                    self._target[derived] = self._target[source]
             self._check_finished()
 
     def _check_finished(self) -> None:

@@ -215,3 +215,30 @@ def test_bag_reindex_command_rebuilds_metadata(demo_bag: Path, tmp_path: Path) -
     )
     assert result.returncode == 0, result.stderr
     assert bag_info(copy).message_counts == bag_info(demo_bag).message_counts
+
+
+def test_gait_pipeline_from_coordinates_matches_opensim(tmp_path: Path, data: Path) -> None:
+    folder = data / 'opensim' / 'gait2392_id'
+    bag = tmp_path / 'gait'
+    result = launch(
+        'gait_pipeline.py',
+        '--model',
+        str(folder / 'OutputReference' / 'subject01_simbody.osim'),
+        '--coordinates',
+        str(folder / 'subject01_walk1_ik.mot'),
+        '--grf',
+        str(folder / 'subject01_walk1_grf.mot'),
+        '--loads',
+        str(folder / 'subject01_walk1_grf.xml'),
+        '--rate',
+        '0',
+        '--record',
+        str(bag),
+        '--compare',
+        str(data / 'opensim' / 'opensim_run_inverse_dynamics.sto'),
+    )
+    assert result.returncode == 0, result.stderr
+    counts = bag_info(bag).message_counts
+    assert counts['/dynamics/joint_torques'] == counts['/kinematics/joint_kinematics'] == 211
+    worst = float(result.stdout.rsplit('largest torque difference:', 1)[1].split()[0])
+    assert worst < 0.05  # N m: the streaming graph reproduces OpenSim 4.6's ID tool
