@@ -6,7 +6,8 @@ end points (value and slope kept), low-pass it with a third-order Butterworth
 filter run forward then backward (zero phase; 6 Hz by default), then
 differentiate an interpolating quintic spline through the filtered samples.
 
-Streaming: see :class:`CausalDifferentiator`.
+Streaming: :class:`CausalDifferentiator`, a Savitzky-Golay fit over a sliding
+window, estimated at the window centre: a fixed lag of half a window.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
-from scipy.signal import butter, lfilter, lfiltic
+from scipy.signal import butter, lfilter, lfiltic, savgol_coeffs
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -110,3 +111,57 @@ def smooth_and_differentiate(
         values = butterworth_zero_phase(values, rate, cutoff)
     q, qd, qdd = spline_derivatives(times, values, times)
     return times, q, qd, qdd
+
+
+class CausalDifferentiator:
+    """Streaming smoothing and differentiation with a fixed lag (Savitzky-Golay).
+
+    Each new sample completes a window of ``window`` samples; a polynomial of
+    degree ``degree`` fitted to it by least squares gives value, velocity and
+    acceleration at the window's centre. The estimate is thus for the sample
+    ``(window - 1) / 2`` periods back: a fixed lag of ``lag`` s at a uniform
+    ``rate``, and the output stamp is that sample's time.
+
+    Args:
+        rate: sampling rate, Hz.
+        window: odd number of samples, at least ``degree + 2``.
+        degree: polynomial degree (2: accelerations are the fit's curvature).
+
+    """
+
+    def __init__(self, rate: float, *, window: int = 9, degree: int = 2) -> None:
+        if window % 2 == 0 or window < degree + 2 or degree < 2:  # noqa: PLR2004
+            msg = f'window {window}, degree {degree}: need an odd window >= degree + 2, degree >= 2'
+            raise ValueError(msg)
+        self.rate = rate
+        self.window = window
+        self.lag = (window - 1) / 2 / rate
+        center = (window - 1) // 2
+        step = 1.0 / rate
+        self._coefficients = np.stack(
+            [
+                savgol_coeffs(window, degree, deriv=d, delta=step, pos=center, use='dot')
+                for d in range(3)
+            ]
+        )  # (3, window): value, first, second derivative
+        self._times: list[float] = []
+        self._values: list[FloatArray] = []
+
+    def push(
+        self, time: float, value: FloatArray
+    ) -> tuple[float, FloatArray, FloatArray, FloatArray] | None:
+        """Add a sample at ``time`` s; once the window is full, the centred (time, q, qd, qdd)."""
+        self._times.append(time)
+        self._values.append(np.asarray(value, dtype=np.float64))
+        if len(self._times) > self.window:
+            del self._times[0], self._values[0]
+        if len(self._times) < self.window:
+            return None
+        stacked = np.stack(self._values)  # (window, n)
+        q, qd, qdd = self._coefficients @ stacked
+        return self._times[(self.window - 1) // 2], q, qd, qdd
+
+    def reset(self) -> None:
+        """Forget the samples (after a gap or a seek)."""
+        self._times.clear()
+        self._values.clear()

@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
 """Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim data.
 
+    gait_pipeline.py --model OSIM --trc TRC --grf MOT --loads XML --record DIR
     gait_pipeline.py --model OSIM --coordinates MOT --grf MOT --loads XML --record DIR
-                     [--rate R] [--cutoff HZ] [--compare STO] [--summary]
+                     [--rate R] [--cutoff HZ] [--window N] [--compare STO] [--summary]
 
-ID from given kinematics (OpenSim IK results): the coordinates are smoothed and
-differentiated as OpenSim's tool does, replayed with the ground reactions on
-their timeline, and the inverse dynamics node publishes /dynamics/joint_torques.
+With --trc: markers and ground reactions replayed, inverse kinematics node
+(causal derivatives, a lag of (window - 1) / 2 frames), inverse dynamics node.
+With --coordinates (ID from OpenSim IK results): the coordinates are smoothed
+and differentiated as OpenSim's tool does and replayed with the ground
+reactions on their timeline. Either way /dynamics/joint_torques is recorded.
 With --compare, prints the largest difference of the recorded torques to an
 OpenSim inverse-dynamics output (.sto), per coordinate, on the frames they share.
-Not yet here (see the open issue): --trc (IK node) and --c3d with --model custom.
+Not yet here (see the open issue): --c3d with --model custom.
 """
 
 from __future__ import annotations
@@ -67,7 +70,10 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
     parser.add_argument('--model', required=True, help='OpenSim model (.osim)')
-    parser.add_argument('--coordinates', required=True, help='OpenSim coordinates (.mot/.sto)')
+    inputs = parser.add_mutually_exclusive_group(required=True)
+    inputs.add_argument('--coordinates', help='OpenSim coordinates (.mot/.sto)')
+    inputs.add_argument('--trc', help='OpenSim markers (.trc): inverse kinematics first')
+    parser.add_argument('--window', type=int, default=9, help='IK derivative window, frames (odd)')
     parser.add_argument('--grf', required=True, help='ground reactions (.mot)')
     parser.add_argument('--loads', required=True, help='ExternalLoads (.xml): plate to body')
     parser.add_argument(
@@ -78,22 +84,37 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_stream_arguments(parser, argv)
     if not args.record:
         parser.error('--record DIR is required: the pipeline ends when its recording is complete')
-    extra = {'inverse_dynamics': {'model': args.model, 'loads': args.loads}}
-    code = run_stream_graph(
-        args,
-        module='coordinates_replay',
-        parameters={
+    extra: dict[str, dict[str, object]] = {
+        'inverse_dynamics': {'model': args.model, 'loads': args.loads, 'wait_for_subscribers': 1}
+    }
+    derived = [TORQUES, '/dynamics/residuals']
+    if args.trc:
+        extra['inverse_kinematics'] = {
+            'model': args.model,
+            'window': args.window,
+            'wait_for_subscribers': 2,
+        }
+        source = f'/mocap/markers-{args.window - 1}'
+        derived += [KINEMATICS, '/kinematics/joint_states']
+        module, status = 'replay', '/mocap/replay_status'
+        parameters: dict[str, object] = {'file': args.trc, 'grf': args.grf, 'viz_rate': 0.0}
+        waited = ['/mocap/markers', '/mocap/force_plates']
+    else:
+        source = KINEMATICS
+        module, status = 'coordinates_replay', '/kinematics/replay_status'
+        parameters = {
             'file': args.coordinates,
             'model': args.model,
             'grf': args.grf,
             'cutoff': args.cutoff,
-            'wait_for_subscribers': 2,
-            'wait_topics': [KINEMATICS, '/mocap/force_plates'],
-        },
-        status_topic='/kinematics/replay_status',
-        recorder={
-            'finish_derived': [f'{TORQUES}={KINEMATICS}', f'/dynamics/residuals={KINEMATICS}']
-        },
+        }
+        waited = [KINEMATICS, '/mocap/force_plates']
+    code = run_stream_graph(
+        args,
+        module=module,
+        parameters={**parameters, 'wait_for_subscribers': 2, 'wait_topics': waited},
+        status_topic=status,
+        recorder={'finish_derived': [f'{topic}={source}' for topic in derived]},
         nodes=extra,
     )
     if code == 0 and args.compare:

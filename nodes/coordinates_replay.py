@@ -137,7 +137,9 @@ class CoordinateReplay(Node):
 
     def destroy_node(self) -> None:
         """Stop streaming, then destroy the node."""
-        self.streamer.stop()
+        streamer = getattr(self, 'streamer', None)  # absent when construction failed
+        if streamer is not None:
+            streamer.stop()
         super().destroy_node()
 
 

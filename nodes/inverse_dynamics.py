@@ -12,7 +12,8 @@ efforts: N m, N for translations, every coordinate) and ``dynamics/residuals``
 Parameters: ``model`` (.osim), ``loads`` (an ExternalLoads .xml: its force
 identifiers name the plates, ``ground_force_v`` -> plate ``ground``) or
 ``plates`` (['1=calcn_l', '2=calcn_r']), ``plate_timeout`` (s), ``use_plates``
-(false: no ground reactions at all).
+(false: no ground reactions at all), ``wait_for_subscribers`` and
+``wait_timeout`` (hold the outputs until that many subscribers: :mod:`kinestream.nodes.gate`).
 """
 
 from __future__ import annotations
@@ -23,16 +24,16 @@ from collections import deque
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import rclpy
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.plates import PlateSamples, parse_assignment, plate_loads, reference_point
+from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_state, stamp_seconds
+from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -84,6 +85,12 @@ class InverseDynamicsNode(Node):
         self._root = [self.multibody.coordinates.index(c) for c in root]
         self._torques = self.create_publisher(JointState, 'dynamics/joint_torques', OUTPUT_QOS)
         self._residuals = self.create_publisher(JointState, 'dynamics/residuals', OUTPUT_QOS)
+        self._gate = SubscriberGate(
+            self,
+            [self._torques, self._residuals],
+            wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
         self.create_subscription(
             JointKinematics, 'kinematics/joint_kinematics', self._on_kinematics, INPUT_QOS
         )
@@ -180,32 +187,17 @@ class InverseDynamicsNode(Node):
         tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
         frame_id = message.header.frame_id
         names = self.multibody.coordinates
-        self._torques.publish(joint_state(t, frame_id, names, effort=tau))
-        self._residuals.publish(
-            joint_state(t, frame_id, [names[i] for i in self._root], effort=tau[self._root])
+        self._gate.publish(self._torques, joint_state(t, frame_id, names, effort=tau))
+        self._gate.publish(
+            self._residuals,
+            joint_state(t, frame_id, [names[i] for i in self._root], effort=tau[self._root]),
         )
         self.frames += 1
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the inverse dynamics node until shut down; 1 on a bad model or parameter."""
-    rclpy.init(args=args)
-    try:
-        node = InverseDynamicsNode()
-    except KinestreamError as err:
-        print(f'inverse_dynamics: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(InverseDynamicsNode, 'inverse_dynamics', args)
 
 
 if __name__ == '__main__':

@@ -110,7 +110,9 @@ class BagPlayer(Node):
 
     def destroy_node(self) -> None:
         """Stop playing, then destroy the node."""
-        self.streamer.stop()
+        streamer = getattr(self, 'streamer', None)  # absent when construction failed
+        if streamer is not None:
+            streamer.stop()
         super().destroy_node()
 
 

@@ -17,10 +17,11 @@ Parameters
         the wall-clock time of reception, as rosbag2 does.
     finish_on_status: a kinestream_msgs/ReplayStatus topic; once it reports
         FINISHED and every topic it lists has been recorded as many times as it
-        says, the recorder closes the bag and exits.
+        says, the recorder closes the bag and exits (with code 2, the bag closed,
+        when that has not happened ``finish_timeout`` s after FINISHED).
     finish_derived: ['derived=source', ...]: topics computed from a replayed one
-        (one message per source message) that must also be complete, e.g.
-        '/dynamics/joint_torques=/kinematics/joint_kinematics'.
+        (one message per source message, or K fewer with ``source-K``) that
+        must also be complete, e.g. '/dynamics/joint_torques=/kinematics/joint_kinematics'.
 
 Subscriptions are raw (no deserialisation), reliable when every publisher is,
 KEEP_ALL; the offered QoS and type hash of the publishers go to the metadata.
@@ -74,6 +75,9 @@ class Recorder(Node):
         discovery_period = float(self.declare_parameter('discovery_period', 0.1).value)
         self._log_time = str(self.declare_parameter('log_time', 'header').value)
         status_topic = str(self.declare_parameter('finish_on_status', '').value)
+        self._finish_timeout = float(self.declare_parameter('finish_timeout', 30.0).value)
+        self._finished_at: float | None = None
+        self.incomplete = False
         derived: list[str] = (
             self.declare_parameter('finish_derived', Parameter.Type.STRING_ARRAY).value or []
         )
@@ -97,13 +101,17 @@ class Recorder(Node):
         self.counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._target: dict[str, int] | None = None
-        self._derived = {}
+        self._derived: dict[str, tuple[str, int]] = {}
         for entry in derived:
             result, sep, source = entry.partition('=')
-            if not sep:
-                msg = f'parameter finish_derived: {entry!r}, expected derived_topic=source_topic'
+            source, minus, fewer = source.partition('-')
+            if not sep or (minus and not fewer.isdigit()):
+                msg = f'parameter finish_derived: {entry!r}, expected derived=source[-K]'
                 raise KinestreamError(msg)
-            self._derived[self.resolve_topic_name(result)] = self.resolve_topic_name(source)
+            self._derived[self.resolve_topic_name(result)] = (
+                self.resolve_topic_name(source),
+                int(fewer or 0),
+            )
         self.done = threading.Event()
         if status_topic:
             self.create_subscription(ReplayStatus, status_topic, self._on_status, STATUS_QOS)
@@ -186,10 +194,13 @@ class Recorder(Node):
 
     def _on_status(self, status: ReplayStatus) -> None:
         if status.state == ReplayStatus.FINISHED:
+            if self._finished_at is None:
+                self._finished_at = time.monotonic()
+                self.create_timer(0.5, self._check_timeout)
             self._target = dict(zip(status.topics, status.message_counts, strict=True))
-            for derived, source in self._derived.items():
+            for derived, (source, fewer) in self._derived.items():
                 if source in self._target:
-                    self._target[derived] = self._target[source]
+                    self._target[derived] = max(0, self._target[source] - fewer)
             self._check_finished()
 
     def _check_finished(self) -> None:
@@ -201,6 +212,24 @@ class Recorder(Node):
         if reached and not self.done.is_set():
             self.get_logger().info(f'{self.output}: every message of the replay recorded')
             self.done.set()
+
+    def _check_timeout(self) -> None:
+        if self.done.is_set() or self._finished_at is None:
+            return
+        if time.monotonic() - self._finished_at < self._finish_timeout:
+            return
+        target = self._target or {}
+        with self._lock:
+            missing = {
+                t: f'{self.counts.get(t, 0)}/{n}'
+                for t, n in target.items()
+                if self._records(t) and self.counts.get(t, 0) < n
+            }
+        self.get_logger().error(
+            f'{self.output}: incomplete {self._finish_timeout} s after the end: {missing}'
+        )
+        self.incomplete = True
+        self.done.set()
 
     def flush(self) -> None:
         """Complete the chunk in progress: it survives a kill of the recorder."""
@@ -240,7 +269,7 @@ def main(args: list[str] | None = None) -> int:
         node.close()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 2 if node.incomplete else 0
 
 
 if __name__ == '__main__':

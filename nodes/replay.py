@@ -146,7 +146,9 @@ class CaptureReplay(Node):
 
     def destroy_node(self) -> None:
         """Stop streaming, then destroy the node."""
-        self.streamer.stop()
+        streamer = getattr(self, 'streamer', None)  # absent when construction failed
+        if streamer is not None:
+            streamer.stop()
         super().destroy_node()
 
 

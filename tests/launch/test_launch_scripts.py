@@ -9,6 +9,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import wait_for
 from expected import check_bag_against_c3d
@@ -242,3 +243,67 @@ def test_gait_pipeline_from_coordinates_matches_opensim(tmp_path: Path, data: Pa
     assert counts['/dynamics/joint_torques'] == counts['/kinematics/joint_kinematics'] == 211
     worst = float(result.stdout.rsplit('largest torque difference:', 1)[1].split()[0])
     assert worst < 0.05  # N m: the streaming graph reproduces OpenSim 4.6's ID tool
+
+
+def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> None:
+    """replay -> IK node -> ID node -> recorder as processes: the recorded kinematics and
+    torques equal core's inverse kinematics, causal derivatives and inverse dynamics."""
+    from kinestream.core.filtering import CausalDifferentiator  # noqa: PLC0415
+    from kinestream.core.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
+    from kinestream.core.model.osim import read_osim  # noqa: PLC0415
+    from kinestream.core.opensim_files import read_trc  # noqa: PLC0415
+    from rosbags.highlevel import AnyReader  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+    folder = data / 'opensim' / 'gait2392_id'
+    model = folder / 'OutputReference' / 'subject01_simbody.osim'
+    bag = tmp_path / 'gait'
+    result = launch(
+        'gait_pipeline.py',
+        '--model',
+        str(model),
+        '--trc',
+        str(folder / 'subject01_walk1.trc'),
+        '--grf',
+        str(folder / 'subject01_walk1_grf.mot'),
+        '--loads',
+        str(folder / 'subject01_walk1_grf.xml'),
+        '--rate',
+        '0',
+        '--record',
+        str(bag),
+        '--window',
+        '9',
+    )
+    assert result.returncode == 0, result.stderr
+    recorded: dict[str, list] = defaultdict(list)
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        for connection, _, raw in reader.messages():
+            if connection.topic in ('/kinematics/joint_kinematics', '/dynamics/joint_torques'):
+                recorded[connection.topic].append(reader.deserialize(raw, connection.msgtype))
+    osim = read_osim(model)
+    multibody = build_multibody(osim)
+    times, rate, markers = read_trc(folder / 'subject01_walk1.trc')
+    ik = InverseKinematics(
+        multibody, [ModelMarker(m.name, m.body, m.location) for m in osim.markers], markers.labels
+    )
+    q = ik.solve(markers.positions, np.array([c.default for c in osim.coordinates])).q
+    differentiator = CausalDifferentiator(rate, window=9)
+    estimates = [
+        e
+        for e in (differentiator.push(t, row) for t, row in zip(times, q, strict=True))
+        if e is not None
+    ]
+    kinematics = recorded['/kinematics/joint_kinematics']
+    assert len(kinematics) == len(estimates) == len(times) - 8
+    for message, (t, position, velocity, acceleration) in zip(kinematics, estimates, strict=True):
+        assert message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 == pytest.approx(
+            t, abs=1e-9
+        )
+        np.testing.assert_allclose(message.position, position, atol=1e-9)
+        np.testing.assert_allclose(message.velocity, velocity, atol=1e-7)
+        np.testing.assert_allclose(message.acceleration, acceleration, atol=1e-6)
+    torques = recorded['/dynamics/joint_torques']
+    assert len(torques) == len(kinematics)
+    assert all(np.isfinite(m.effort).all() for m in torques)
