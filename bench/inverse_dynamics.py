@@ -19,10 +19,11 @@ from pathlib import Path
 import numpy as np
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.id_tool import run_inverse_dynamics, smoothed_trajectory
+from kinestream.core.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.external_loads import body_loads, read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table
+from kinestream.core.opensim_files import read_table, read_trc
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data')) / 'opensim'
@@ -104,6 +105,19 @@ def main() -> int:
             f'speed-up, tool vs tool: {per_frame / (tool_s / frames):6.0f} x;  RNEA vs tool: '
             f'{per_frame / (rnea_s / frames):6.0f} x  (target >= 100 x)'
         )
+    osim = read_osim(FOLDER / 'OutputReference' / 'subject01_simbody.osim')
+    _, _, markers = read_trc(FOLDER / 'subject01_walk1.trc')
+    ik = InverseKinematics(
+        multibody, [ModelMarker(m.name, m.body, m.location) for m in osim.markers], markers.labels
+    )
+    start = ik.solve(markers.positions[:1], np.array([c.default for c in osim.coordinates])).q[0]
+    ik_s = best_of(lambda: ik.solve(markers.positions, start), repeat=3)
+    result = ik.solve(markers.positions, start)
+    print(
+        f'kinestream IK, {len(ik.used)} markers, {multibody.nq} coordinates: '
+        f'{ik_s / len(markers.positions) * 1e3:6.2f} ms/frame '
+        f'({result.iterations.mean():.1f} iterations; target <= 1 ms; OpenSim IK column not run)'
+    )
     print('\nlargest difference per coordinate (N m; N for pelvis translations):')
     references = {
         'OpenSim 4.6': read_table(DATA / 'opensim_run_inverse_dynamics.sto'),
