@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.id_tool import run_inverse_dynamics, smoothed_trajectory
 from kinestream.core.kinematics import InverseKinematics, ModelMarker

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.c3d import read_c3d
 from kinestream.launch.processes import NodeProcesses
@@ -102,11 +103,12 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
 def bare_run() -> float:
     """Frames per second of a bare rclpy pair moving the same messages."""
     import rclpy  # noqa: PLC0415
-    from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame  # noqa: PLC0415
     from rclpy.context import Context  # noqa: PLC0415
     from rclpy.experimental import EventsExecutor  # noqa: PLC0415
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
     from visualization_msgs.msg import MarkerArray  # noqa: PLC0415
+
+    from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame  # noqa: PLC0415
 
     context = Context()
     rclpy.init(context=context)

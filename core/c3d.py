@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import ezc3d
 import numpy as np
+
 from kinestream.core.capture import (
     Analogs,
     Capture,

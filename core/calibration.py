@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
     import numpy.typing as npt
+
     from kinestream.core.kinematics import InverseKinematics
 
     FloatArray = npt.NDArray[np.float64]

@@ -12,8 +12,9 @@ from __future__ import annotations
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
-from kinestream.core.bag.msgdefs import dependencies, msg_text, split_type
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from kinestream.core.bag.msgdefs import dependencies, msg_text, split_type
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore

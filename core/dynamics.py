@@ -12,10 +12,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+
 from kinestream.core.errors import ModelError
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+
     from kinestream.core.model.multibody import Multibody
 
     FloatArray = npt.NDArray[np.float64]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinestream.core.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.errors import ModelError
 from kinestream.core.filtering import DEFAULT_CUTOFF, smooth_and_differentiate
@@ -20,6 +21,7 @@ from kinestream.core.model.external_loads import ExternalLoads, body_loads
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+
     from kinestream.core.model.multibody import Multibody
     from kinestream.core.opensim_files import Table
 

@@ -18,12 +18,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+
 from kinestream.core.errors import ModelError
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
     import numpy.typing as npt
+
     from kinestream.core.model.multibody import Multibody
 
     FloatArray = npt.NDArray[np.float64]
@@ -34,6 +36,17 @@ MAX_ITERATIONS = 50
 STEP_TOLERANCE = 1e-6  # rad or m
 COST_TOLERANCE = 1e-9  # relative decrease of the cost that ends the iteration
 DAMPING = 1e-9
+UNIFORM_TOLERANCE = 1e-9  # a Jacobian column equal for every marker: a root translation
+
+
+_REPORTED: set[str] = set()
+
+
+def _once(message: str) -> None:
+    """Log a warning the first time this process sees it."""
+    if message not in _REPORTED:
+        _REPORTED.add(message)
+        LOG.warning(message)
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,11 +112,9 @@ class InverseKinematics:
         self.missing = tuple(m.name for m in markers if m.name not in set(labels))
         self.unknown = tuple(label for label in labels if label not in by_name)
         if self.missing:
-            LOG.warning(
-                'model markers missing from the capture, ignored: %s', ', '.join(self.missing)
-            )
+            _once('model markers missing from the capture, ignored: ' + ', '.join(self.missing))
         if self.unknown:
-            LOG.warning('capture labels the model lacks, ignored: %s', ', '.join(self.unknown))
+            _once('capture labels the model lacks, ignored: ' + ', '.join(self.unknown))
         weights = weights or {}
         self.weights = np.array([float(weights.get(name, 1.0)) for name in self.used])
         self.model = pin.Model(multibody.model)
@@ -122,9 +133,9 @@ class InverseKinematics:
             c for c, seen in zip(multibody.coordinates, self.observable, strict=True) if not seen
         )
         if self.unobservable:
-            LOG.warning(
-                'coordinates no marker depends on, held at their start value: %s',
-                ', '.join(self.unobservable),
+            _once(
+                'coordinates no marker depends on, held at their start: '
+                + ', '.join(self.unobservable)
             )
 
     def _add_marker_frame(self, marker: ModelMarker) -> int:
@@ -235,12 +246,38 @@ class InverseKinematics:
                     break
         return q, iterations, bool((~observed & self.free & self.observable).any())
 
+    def initial_guess(self, targets: FloatArray, q: FloatArray | None = None) -> FloatArray:
+        """``q`` (default: the model's zero pose) moved so the markers' centroid meets the targets'.
+
+        The root translations are the coordinates that move every marker the
+        same way; they take the least-squares shift between the two centroids.
+        """
+        q = np.zeros(self.multibody.nq) if q is None else np.array(q, dtype=np.float64)
+        visible = np.isfinite(targets).all(axis=1)
+        if not visible.any():
+            return q
+        positions, jacobian = self.markers_and_jacobian(q)
+        columns = jacobian.reshape(len(self.frames), 3, -1)
+        uniform = np.all(np.abs(columns - columns[:1]) < UNIFORM_TOLERANCE, axis=(0, 1)) & (
+            np.abs(columns[0]).sum(axis=0) > 0
+        )
+        if not uniform.any():
+            return q
+        shift = (targets[visible] - positions[visible]).mean(axis=0)
+        step, *_ = np.linalg.lstsq(columns[0][:, uniform], shift, rcond=None)
+        q[uniform] += step
+        return q
+
     def solve(self, positions: FloatArray, q0: FloatArray | None = None) -> IKResult:
         """Every frame of (F, M_data, 3) capture positions (m, ground frame), warm-started."""
         targets = np.asarray(positions, dtype=np.float64)[:, self.columns]
         n_frames = targets.shape[0]
         q = np.empty((n_frames, self.multibody.nq))
-        current = self.default.copy() if q0 is None else np.asarray(q0, dtype=np.float64).copy()
+        current = (
+            self.initial_guess(targets[0])
+            if q0 is None
+            else np.asarray(q0, dtype=np.float64).copy()
+        )
         flagged = np.zeros(n_frames, dtype=bool)
         iterations = np.zeros(n_frames, dtype=np.int64)
         for i in range(n_frames):

@@ -12,6 +12,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
 from kinestream.core.cdr import message_type, serialize
 from kinestream.core.timeline import sec_nanosec
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinestream.core.capture import (
     Capture,
     ForcePlate,

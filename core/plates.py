@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinestream.core.dynamics import BodyLoad
 from kinestream.core.errors import ModelError
 

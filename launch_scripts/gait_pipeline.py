@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim data.
+r"""Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim data.
 
     gait_pipeline.py --model OSIM --trc TRC --grf MOT --loads XML --record DIR
     gait_pipeline.py --model OSIM --coordinates MOT --grf MOT --loads XML --record DIR
+    gait_pipeline.py --c3d C3D --model custom --height H --mass M --plates 1=LFoot,2=RFoot \
+                     --record DIR
                      [--rate R] [--cutoff HZ] [--window N] [--compare STO] [--summary]
 
 With --trc: markers and ground reactions replayed, inverse kinematics node
@@ -10,19 +12,31 @@ With --trc: markers and ground reactions replayed, inverse kinematics node
 With --coordinates (ID from OpenSim IK results): the coordinates are smoothed
 and differentiated as OpenSim's tool does and replayed with the ground
 reactions on their timeline. Either way /dynamics/joint_torques is recorded.
+With --c3d and --model custom: CusToM's legs for --height and --mass, calibrated
+first on the capture (markers and segment length factors; RMS residual printed
+before and after, the calibration saved beside the bag), then markers and
+plates replayed, IK and ID nodes; --plates assigns plates to bodies (1=LFoot,2=RFoot).
 With --compare, prints the largest difference of the recorded torques to an
 OpenSim inverse-dynamics output (.sto), per coordinate, on the frames they share.
-Not yet here (see the open issue): --c3d with --model custom.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
+
 from kinestream.core.bag.reader import read_messages
+from kinestream.core.c3d import read_c3d
+from kinestream.core.calibration import calibrate_scaled
 from kinestream.core.cdr import deserialize
+from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
+from kinestream.core.model.loading import CUSTOM, save_calibration
+from kinestream.core.model.multibody import build_multibody
 from kinestream.core.opensim_files import read_table
 from kinestream.launch.processes import (
     add_stream_arguments,
@@ -30,6 +44,7 @@ from kinestream.launch.processes import (
     run_stream_graph,
 )
 
+DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1].parent / 'shared' / 'data'))
 TORQUES = '/dynamics/joint_torques'
 KINEMATICS = '/kinematics/joint_kinematics'
 
@@ -64,51 +79,106 @@ def compare(bag: str, reference: str) -> float:
     return worst
 
 
+def calibrate(args: argparse.Namespace) -> Path:
+    """Calibrate CusToM's legs on the C3D capture; the calibration file (beside the bag)."""
+    capture = read_c3d(args.c3d)
+
+    def build(scales: dict[str, float]) -> InverseKinematics:
+        model = custom_leg_model(args.tables, height=args.height, mass=args.mass, scales=scales)
+        markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+        return InverseKinematics(build_multibody(model), markers, capture.markers.labels)
+
+    nominal = build({})
+    axes = calibration_axes(args.tables)
+    free = np.stack([axes[name] for name in nominal.used])
+    frames = capture.markers.positions[:: args.calibration_step]
+    q0 = nominal.initial_guess(frames[0][nominal.columns])
+    result = calibrate_scaled(build, SEGMENTS, frames, q0, free_axes=free)
+    print(
+        f'calibration on {len(frames)} frames: RMS marker residual '
+        f'{result.rms_nominal * 1e3:.1f} mm '
+        f'nominal, {result.markers.rms_after * 1e3:.1f} mm calibrated; segment factors '
+        + ', '.join(f'{k} {v:.3f}' for k, v in result.scales.items())
+    )
+    calibrated = build(result.scales)
+    bodies = {
+        m.name: m.body
+        for m in custom_leg_model(args.tables, height=args.height, mass=args.mass).markers
+    }
+    locations = dict(zip(calibrated.used, result.markers.locations, strict=True))
+    path = Path(f'{args.record.rstrip("/")}.calibration.json')
+    save_calibration(
+        path,
+        height=args.height,
+        mass=args.mass,
+        scales=result.scales,
+        markers={name: (bodies[name], location) for name, location in locations.items()},
+    )
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the pipeline; the exit code of the first node that failed, else 0."""
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
-    parser.add_argument('--model', required=True, help='OpenSim model (.osim)')
+    parser.add_argument('--model', required=True, help='OpenSim model (.osim), or custom')
     inputs = parser.add_mutually_exclusive_group(required=True)
     inputs.add_argument('--coordinates', help='OpenSim coordinates (.mot/.sto)')
     inputs.add_argument('--trc', help='OpenSim markers (.trc): inverse kinematics first')
-    parser.add_argument('--window', type=int, default=9, help='IK derivative window, frames (odd)')
-    parser.add_argument('--grf', required=True, help='ground reactions (.mot)')
-    parser.add_argument('--loads', required=True, help='ExternalLoads (.xml): plate to body')
+    inputs.add_argument('--c3d', help='a C3D capture (with --model custom)')
     parser.add_argument(
-        '--cutoff', type=float, default=6.0, help='low-pass of the coordinates, Hz (0: none)'
+        '--grf', default='', help='ground reactions (.mot), with --trc or --coordinates'
+    )
+    parser.add_argument('--loads', default='', help='ExternalLoads (.xml): plate to body')
+    parser.add_argument('--plates', default='', help='plate to body, e.g. 1=LFoot,2=RFoot')
+    parser.add_argument('--height', type=float, default=0.0, help='subject height, m (custom)')
+    parser.add_argument('--mass', type=float, default=0.0, help='subject mass, kg (custom)')
+    parser.add_argument('--tables', default=str(DATA / 'custom'), help='CusToM tables folder')
+    parser.add_argument(
+        '--calibration-step', type=int, default=20, help='calibrate on every Nth frame'
+    )
+    parser.add_argument('--window', type=int, default=9, help='IK derivative window, frames (odd)')
+    parser.add_argument(
+        '--cutoff', type=float, default=6.0, help='low-pass of --coordinates, Hz (0: none)'
     )
     parser.add_argument('--compare', default='', help='OpenSim ID output (.sto) to compare with')
     add_stream_arguments(parser, rate_help='1 real time, 0 as fast as the graph takes it')
     args = parse_stream_arguments(parser, argv)
     if not args.record:
         parser.error('--record DIR is required: the pipeline ends when its recording is complete')
+    if args.c3d and (
+        args.model != CUSTOM or not (args.height > 0 and args.mass > 0) or not args.plates
+    ):
+        parser.error('--c3d needs --model custom, --height, --mass and --plates')
+    if not args.c3d and not (args.grf and args.loads):
+        parser.error('--trc and --coordinates need --grf and --loads')
+    model: dict[str, object] = {'model': args.model}
+    if args.c3d:
+        model |= {'custom_tables': args.tables, 'height': args.height, 'mass': args.mass}
+        model['calibration'] = str(calibrate(args))
+    assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
-        'inverse_dynamics': {'model': args.model, 'loads': args.loads, 'wait_for_subscribers': 1}
+        'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1}
     }
     derived = [TORQUES, '/dynamics/residuals']
-    if args.trc:
-        extra['inverse_kinematics'] = {
-            'model': args.model,
-            'window': args.window,
-            'wait_for_subscribers': 2,
-        }
-        source = f'/mocap/markers-{args.window - 1}'
-        derived += [KINEMATICS, '/kinematics/joint_states']
-        module, status = 'replay', '/mocap/replay_status'
-        parameters: dict[str, object] = {'file': args.trc, 'grf': args.grf, 'viz_rate': 0.0}
-        waited = ['/mocap/markers', '/mocap/force_plates']
-    else:
+    if args.coordinates:
         source = KINEMATICS
         module, status = 'coordinates_replay', '/kinematics/replay_status'
-        parameters = {
+        parameters: dict[str, object] = {
             'file': args.coordinates,
             'model': args.model,
             'grf': args.grf,
             'cutoff': args.cutoff,
         }
         waited = [KINEMATICS, '/mocap/force_plates']
+    else:
+        extra['inverse_kinematics'] = {**model, 'window': args.window, 'wait_for_subscribers': 2}
+        source = f'/mocap/markers-{args.window - 1}'
+        derived += [KINEMATICS, '/kinematics/joint_states']
+        module, status = 'replay', '/mocap/replay_status'
+        parameters = {'file': args.trc or args.c3d, 'grf': args.grf, 'viz_rate': 0.0}
+        waited = ['/mocap/markers', '/mocap/force_plates']
     code = run_stream_graph(
         args,
         module=module,

@@ -23,6 +23,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
 from kinestream.core.capture import Capture, Markers
 from kinestream.core.errors import KinestreamError
 from kinestream.core.id_tool import smoothed_trajectory
@@ -33,9 +37,6 @@ from kinestream.core.opensim_files import grf_force_plates, read_table
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

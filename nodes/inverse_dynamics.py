@@ -9,7 +9,8 @@ flagged (logged). Publishes ``dynamics/joint_torques`` (sensor_msgs/JointState
 efforts: N m, N for translations, every coordinate) and ``dynamics/residuals``
 (the root joint's coordinates only: the residual loads).
 
-Parameters: ``model`` (.osim), ``loads`` (an ExternalLoads .xml: its force
+Parameters: ``model`` (.osim, or ``custom`` with ``custom_tables``,
+``height``, ``mass``, ``calibration``), ``loads`` (an ExternalLoads .xml: its force
 identifiers name the plates, ``ground_force_v`` -> plate ``ground``) or
 ``plates`` (['1=calcn_l', '2=calcn_r']), ``plate_timeout`` (s), ``use_plates``
 (false: no ground reactions at all), ``wait_for_subscribers`` and
@@ -24,20 +25,21 @@ from collections import deque
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
 from kinestream.core.model.external_loads import read_external_loads
+from kinestream.core.model.loading import load_model
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.model.osim import read_osim
 from kinestream.core.plates import PlateSamples, parse_assignment, plate_loads, reference_point
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_state, stamp_seconds
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 
 if TYPE_CHECKING:
     from kinestream.core.model.external_loads import ExternalLoads
@@ -67,12 +69,23 @@ class InverseDynamicsNode(Node):
         self._timeout = float(self.declare_parameter('plate_timeout', 1.0).value)
         self._use_plates = bool(self.declare_parameter('use_plates', True).value)
         if not model:
-            msg = 'parameter model: give the .osim model'
+            msg = 'parameter model: give the .osim model, or custom'
             raise KinestreamError(msg)
-        osim = read_osim(model)
+        osim = load_model(
+            model,
+            tables=str(self.declare_parameter('custom_tables', '').value) or None,
+            height=float(self.declare_parameter('height', 0.0).value),
+            mass=float(self.declare_parameter('mass', 0.0).value),
+            calibration=str(self.declare_parameter('calibration', '').value) or None,
+        )
         self.multibody = build_multibody(osim)
         self.assignment = assignment_from_loads(read_external_loads(loads)) if loads else {}
         self.assignment.update(parse_assignment(plates))
+        unknown = {b for b in self.assignment.values() if b not in self.multibody.body_frames}
+        if unknown:
+            known = ', '.join(self.multibody.body_frames)
+            msg = f'plate assignment: no body {", ".join(sorted(unknown))} in the model ({known})'
+            raise KinestreamError(msg)
         self._pending: deque[JointKinematics] = deque()
         self._plates: dict[str, deque[PlateSamples]] = {}
         self._last_plate_wall = time.monotonic()

@@ -10,7 +10,9 @@ every output is for the frame at the window's centre, a fixed lag of
 Publishes ``kinematics/joint_states`` (sensor_msgs/JointState: position, velocity)
 and ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics: with
 accelerations; ``valid`` false when a frame of the window had a coordinate
-without markers). Parameters: ``model`` (.osim), ``weights`` (['R.ASIS=10', ...]),
+without markers). Parameters: ``model`` (.osim, or ``custom`` with
+``custom_tables``, ``height``, ``mass`` and optionally ``calibration``),
+``weights`` (['R.ASIS=10', ...]),
 ``window``, ``frame_id`` (default ``ground``), ``wait_for_subscribers`` and
 ``wait_timeout`` (hold the outputs until that many subscribers: :mod:`kinestream.nodes.gate`).
 """
@@ -22,19 +24,20 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-from kinestream.core.errors import KinestreamError
-from kinestream.core.filtering import CausalDifferentiator
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
-from kinestream.core.model.multibody import build_multibody
-from kinestream.core.model.osim import read_osim
-from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
-from kinestream.nodes.spin import run_node
-from kinestream_msgs.msg import JointKinematics, MarkerFrame
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+
+from kinestream.core.errors import KinestreamError
+from kinestream.core.filtering import CausalDifferentiator
+from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.loading import load_model
+from kinestream.core.model.multibody import build_multibody
+from kinestream.nodes.gate import SubscriberGate
+from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
+from kinestream.nodes.spin import run_node
+from kinestream_msgs.msg import JointKinematics, MarkerFrame
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 OUTPUT_QOS = QoSProfile(
@@ -69,9 +72,15 @@ class InverseKinematicsNode(Node):
         self._window = int(self.declare_parameter('window', 9).value)
         self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
         if not model:
-            msg = 'parameter model: give the .osim model'
+            msg = 'parameter model: give the .osim model, or custom'
             raise KinestreamError(msg)
-        osim = read_osim(model)
+        osim = load_model(
+            model,
+            tables=str(self.declare_parameter('custom_tables', '').value) or None,
+            height=float(self.declare_parameter('height', 0.0).value),
+            mass=float(self.declare_parameter('mass', 0.0).value),
+            calibration=str(self.declare_parameter('calibration', '').value) or None,
+        )
         self.multibody = build_multibody(osim)
         self._markers = [ModelMarker(m.name, m.body, m.location) for m in osim.markers]
         self._weights = parse_weights(weights)
@@ -117,7 +126,7 @@ class InverseKinematicsNode(Node):
         positions = np.asarray(message.positions, dtype=np.float64).reshape(-1, 3)
         positions[~np.asarray(message.valid, dtype=bool)] = np.nan
         targets = positions[ik.columns]
-        start = self._default if self._q is None else self._q
+        start = ik.initial_guess(targets, self._default) if self._q is None else self._q
         self._q, _, flagged = ik.solve_frame(targets, start)
         rms, _ = ik.residuals(self._q[None, :], targets[None, :, :])
         self._quality.append((bool(not flagged and np.isfinite(targets).any()), float(rms[0])))

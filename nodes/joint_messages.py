@@ -6,10 +6,11 @@ from array import array
 from typing import TYPE_CHECKING
 
 from builtin_interfaces.msg import Time
-from kinestream.core.timeline import sec_nanosec
-from kinestream_msgs.msg import JointKinematics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
+
+from kinestream.core.timeline import sec_nanosec
+from kinestream_msgs.msg import JointKinematics
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

@@ -21,20 +21,22 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
+
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos import qos_from_dict
 from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-    from kinestream.core.bag.topics import TopicInfo
     from rclpy.publisher import Publisher
+
+    from kinestream.core.bag.topics import TopicInfo
 
 
 def playback_qos(topic: TopicInfo, rate: float) -> QoSProfile:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from kinestream.core.bag.reader import qos_durations_ns
 from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
@@ -13,6 +12,8 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+
+from kinestream.core.bag.reader import qos_durations_ns
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

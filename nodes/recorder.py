@@ -37,6 +37,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
 from kinestream.core.bag.msgdefs import has_leading_header, message_definition
 from kinestream.core.bag.topics import TopicInfo, header_stamp_ns
 from kinestream.core.bag.writer import BagWriter
@@ -45,10 +50,6 @@ from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos import qos_to_dict, recording_qos
 from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental.events_executor import EventsExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 if TYPE_CHECKING:
     from collections.abc import Callable

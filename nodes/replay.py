@@ -20,6 +20,10 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import MarkerArray
+
 from kinestream.core.capture_files import read_capture
 from kinestream.core.errors import KinestreamError
 from kinestream.core.mocap_messages import (
@@ -37,15 +41,13 @@ from kinestream.nodes.streamer import (
     step_range,
 )
 from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from visualization_msgs.msg import MarkerArray
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Iterator, Sequence
 
-    from kinestream.core.capture import Capture
     from rclpy.publisher import Publisher
+
+    from kinestream.core.capture import Capture
 
 
 class CaptureReplay(Node):

@@ -6,8 +6,9 @@ import sys
 from typing import TYPE_CHECKING
 
 import rclpy
-from kinestream.core.errors import KinestreamError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from kinestream.core.errors import KinestreamError
 
 if TYPE_CHECKING:
     from collections.abc import Callable

@@ -29,15 +29,16 @@ from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import rclpy
 from builtin_interfaces.msg import Time
-from kinestream.core.errors import KinestreamError
-from kinestream.core.timeline import Schedule, sec_nanosec
-from kinestream_msgs.msg import ReplayStatus
-from kinestream_msgs.srv import Seek
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+
+from kinestream.core.errors import KinestreamError
+from kinestream.core.timeline import Schedule, sec_nanosec
+from kinestream_msgs.msg import ReplayStatus
+from kinestream_msgs.srv import Seek
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Sequence

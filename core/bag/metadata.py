@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import yaml
+
 from kinestream.core.errors import BagError
 
 if TYPE_CHECKING:

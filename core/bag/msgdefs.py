@@ -15,9 +15,10 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from kinestream.core.errors import BagError
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import get_types_from_msg
+
+from kinestream.core.errors import BagError
 
 SEPARATOR = '=' * 80
 

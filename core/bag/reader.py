@@ -7,11 +7,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import yaml
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+
 from kinestream.core.bag.metadata import read_metadata
 from kinestream.core.bag.topics import QOS_DURATIONS, TopicInfo
 from kinestream.core.errors import BagError
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator

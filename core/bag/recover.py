@@ -16,15 +16,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import yaml
-from kinestream.core.bag.metadata import METADATA, metadata, write_metadata
-from kinestream.core.bag.topics import FileStats, TopicInfo
-from kinestream.core.bag.writer import LIBRARY
-from kinestream.core.errors import BagError
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
+from kinestream.core.bag.metadata import METADATA, metadata, write_metadata
+from kinestream.core.bag.topics import FileStats, TopicInfo
+from kinestream.core.bag.writer import LIBRARY
+from kinestream.core.errors import BagError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

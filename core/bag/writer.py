@@ -12,11 +12,12 @@ from __future__ import annotations
 from importlib.metadata import version
 from typing import IO, TYPE_CHECKING, Self, cast
 
+from mcap.writer import CompressionType, Writer
+
 from kinestream.core.bag.metadata import metadata, write_metadata
 from kinestream.core.bag.msgdefs import message_definition
 from kinestream.core.bag.topics import FileStats, TopicInfo
 from kinestream.core.errors import BagError
-from mcap.writer import CompressionType, Writer
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinestream.core.errors import ModelError
 from kinestream.core.model.functions import Constant, Linear
 from kinestream.core.model.osim import (

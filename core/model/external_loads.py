@@ -13,13 +13,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.interpolate import CubicSpline
+
 from kinestream.core.dynamics import BodyLoad
 from kinestream.core.errors import ModelError
 from kinestream.core.opensim_files import read_table
-from scipy.interpolate import CubicSpline
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+
     from kinestream.core.opensim_files import Table
 
     FloatArray = npt.NDArray[np.float64]

@@ -20,12 +20,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+
 from kinestream.core.errors import ModelError
 from kinestream.core.model.functions import Constant, Function, Linear, Multiplier
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+
     from kinestream.core.model.osim import Joint
 
     FloatArray = npt.NDArray[np.float64]

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
+
 from kinestream.core.errors import ModelError
 from kinestream.core.model.functions import (
     Constant,

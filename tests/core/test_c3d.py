@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import ezc3d
 import numpy as np
 import pytest
+
 from kinestream.core.c3d import read_c3d
 from kinestream.core.capture_files import read_capture
 from kinestream.core.errors import CaptureError

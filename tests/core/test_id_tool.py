@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+
 from kinestream.core.errors import ModelError
 from kinestream.core.filtering import butterworth_zero_phase, reflect_pad, smooth_and_differentiate
 from kinestream.core.id_tool import run_inverse_dynamics

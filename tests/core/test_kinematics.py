@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+
 from kinestream.core.errors import ModelError
 from kinestream.core.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.multibody import build_multibody

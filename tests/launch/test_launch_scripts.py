@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 from conftest import wait_for
 from expected import check_bag_against_c3d
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.launch.processes import NodeProcesses
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 ROOT = Path(__file__).parents[2]
 TIMEOUT = 120  # s
@@ -248,13 +249,14 @@ def test_gait_pipeline_from_coordinates_matches_opensim(tmp_path: Path, data: Pa
 def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> None:
     """replay -> IK node -> ID node -> recorder as processes: the recorded kinematics and
     torques equal core's inverse kinematics, causal derivatives and inverse dynamics."""
+    from rosbags.highlevel import AnyReader  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
     from kinestream.core.filtering import CausalDifferentiator  # noqa: PLC0415
     from kinestream.core.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
     from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
     from kinestream.core.model.osim import read_osim  # noqa: PLC0415
     from kinestream.core.opensim_files import read_trc  # noqa: PLC0415
-    from rosbags.highlevel import AnyReader  # noqa: PLC0415
-    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 
     folder = data / 'opensim' / 'gait2392_id'
     model = folder / 'OutputReference' / 'subject01_simbody.osim'

@@ -7,6 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.opensim_files import read_table
@@ -14,10 +19,6 @@ from kinestream.core.plates import PlateSamples, plate_loads, reference_point
 from kinestream.nodes.coordinates_replay import CoordinateReplay
 from kinestream.nodes.inverse_dynamics import InverseDynamicsNode, assignment_from_loads
 from kinestream.nodes.recorder import Recorder
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 if TYPE_CHECKING:
     from pathlib import Path

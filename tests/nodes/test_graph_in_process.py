@@ -7,11 +7,12 @@ from typing import TYPE_CHECKING
 
 import pytest
 from expected import check_bag_against_c3d
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+
 from kinestream.core.bag.reader import bag_info
 from kinestream.nodes.recorder import Recorder
 from kinestream.nodes.replay import CaptureReplay
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
 
 if TYPE_CHECKING:
     from pathlib import Path

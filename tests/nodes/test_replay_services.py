@@ -9,17 +9,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 from conftest import wait_for
-from kinestream.launch.processes import NodeProcesses
-from kinestream.nodes.replay import CaptureReplay
-from kinestream.nodes.streamer import STATUS_QOS
-from kinestream_msgs.msg import MarkerFrame, ReplayStatus
-from kinestream_msgs.srv import Seek
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+
+from kinestream.launch.processes import NodeProcesses
+from kinestream.nodes.replay import CaptureReplay
+from kinestream.nodes.streamer import STATUS_QOS
+from kinestream_msgs.msg import MarkerFrame, ReplayStatus
+from kinestream_msgs.srv import Seek
 
 if TYPE_CHECKING:
     from pathlib import Path

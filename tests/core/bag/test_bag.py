@@ -9,6 +9,11 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
@@ -17,10 +22,6 @@ from kinestream.core.c3d import read_c3d
 from kinestream.core.errors import BagError
 from kinestream.core.mocap_messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
 from kinestream.core.timeline import to_ns
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 if TYPE_CHECKING:
     from pathlib import Path

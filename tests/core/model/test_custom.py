@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+
 from kinestream.core.c3d import read_c3d
 from kinestream.core.calibration import calibrate_scaled
 from kinestream.core.errors import ModelError

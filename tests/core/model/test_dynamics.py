@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from kinestream.core.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.errors import ModelError
 from kinestream.core.model.multibody import Multibody, build_multibody

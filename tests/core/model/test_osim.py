@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from kinestream.core.errors import ModelError
 from kinestream.core.model.osim import read_osim
 

@@ -1,0 +1,102 @@
+"""Which model a node or script uses: an OpenSim file, or CusToM's legs, calibrated or not.
+
+A calibration file (JSON, written by :func:`save_calibration`) holds the
+segment length factors and the marker placements of a CusToM calibration.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinestream.core.errors import ModelError
+from kinestream.core.model.custom import custom_leg_model
+from kinestream.core.model.osim import Marker, read_osim
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from kinestream.core.model.osim import OsimModel
+
+CUSTOM = 'custom'
+
+
+def save_calibration(
+    path: Path | str,
+    *,
+    height: float,
+    mass: float,
+    scales: Mapping[str, float],
+    markers: Mapping[str, tuple[str, np.ndarray]],
+) -> Path:
+    """Write a calibration (never over an existing file): factors and {marker: (body, (3,) m)}."""
+    path = Path(path)
+    content = {
+        'model': CUSTOM,
+        'height_m': height,
+        'mass_kg': mass,
+        'segment_scales': {k: float(v) for k, v in scales.items()},
+        'markers': {
+            name: {'body': body, 'location_m': [float(v) for v in loc]}
+            for name, (body, loc) in markers.items()
+        },
+    }
+    with path.open('x', encoding='utf-8') as stream:
+        json.dump(content, stream, indent=1)
+    return path
+
+
+def load_model(
+    model: str,
+    *,
+    tables: Path | str | None = None,
+    height: float = 0.0,
+    mass: float = 0.0,
+    calibration: Path | str | None = None,
+) -> OsimModel:
+    """An OpenSim model file, or ``custom``: CusToM's legs from ``tables`` for height and mass.
+
+    With ``calibration``, the calibrated segment factors and marker placements
+    are applied (height and mass come from the file when not given).
+
+    Raises:
+        ModelError: missing or malformed input, naming it.
+
+    """
+    if model != CUSTOM:
+        if calibration:
+            msg = f'calibration {calibration}: only for the {CUSTOM} model'
+            raise ModelError(msg)
+        return read_osim(model)
+    saved: dict[str, Any] = {}
+    if calibration:
+        try:
+            saved = json.loads(Path(calibration).read_text(encoding='utf-8'))
+        except (OSError, json.JSONDecodeError) as err:
+            msg = f'{calibration}: cannot read the calibration: {err}'
+            raise ModelError(msg) from err
+    height = height or float(saved.get('height_m', 0.0))
+    mass = mass or float(saved.get('mass_kg', 0.0))
+    if tables is None:
+        msg = f'model {CUSTOM}: give the folder of its tables (leg_*.csv)'
+        raise ModelError(msg)
+    scales = dict(saved.get('segment_scales', {}))
+    generated = custom_leg_model(tables, height=height, mass=mass, scales=scales)
+    placed = saved.get('markers', {})
+    if not placed:
+        return generated
+    try:
+        markers = tuple(
+            Marker(m.name, m.body, np.asarray(placed[m.name]['location_m'], dtype=np.float64))
+            if m.name in placed
+            else m
+            for m in generated.markers
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        msg = f'{calibration}: malformed marker entry ({err})'
+        raise ModelError(msg) from err
+    return replace(generated, markers=markers)
