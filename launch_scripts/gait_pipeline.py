@@ -38,6 +38,7 @@ from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_
 from kinestream.core.model.loading import CUSTOM, save_calibration
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.opensim_files import read_table
+from kinestream.core.plates import parse_assignment
 from kinestream.launch.processes import (
     add_stream_arguments,
     parse_stream_arguments,
@@ -117,8 +118,8 @@ def calibrate(args: argparse.Namespace) -> Path:
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the pipeline; the exit code of the first node that failed, else 0."""
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    """Command-line options, checked (a bad plate body fails before any calibration)."""
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
@@ -153,6 +154,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.error('--c3d needs --model custom, --height, --mass and --plates')
     if not args.c3d and not (args.grf and args.loads):
         parser.error('--trc and --coordinates need --grf and --loads')
+    if args.c3d:
+        bodies = custom_leg_model(args.tables, height=args.height, mass=args.mass).bodies
+        unknown = [b for b in parse_assignment(args.plates.split(',')).values() if b not in bodies]
+        if unknown:
+            parser.error(
+                f'--plates: no body {", ".join(unknown)} in the model ({", ".join(bodies)})'
+            )
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the pipeline; the exit code of the first node that failed, else 0."""
+    args = parse(argv)
     model: dict[str, object] = {'model': args.model}
     if args.c3d:
         model |= {'custom_tables': args.tables, 'height': args.height, 'mass': args.mass}

@@ -309,3 +309,58 @@ def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> N
     torques = recorded['/dynamics/joint_torques']
     assert len(torques) == len(kinematics)
     assert all(np.isfinite(m.effort).all() for m in torques)
+
+
+def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
+    bag = tmp_path / 'side_step'
+    result = launch(
+        'gait_pipeline.py',
+        '--c3d',
+        str(data / 'custom' / 'ChgtDirection04.c3d'),
+        '--model',
+        'custom',
+        '--height',
+        '1.78',
+        '--mass',
+        '80',
+        '--plates',
+        '1=LFoot,2=RFoot',
+        '--tables',
+        str(data / 'custom'),
+        '--rate',
+        '0',
+        '--record',
+        str(bag),
+    )
+    assert result.returncode == 0, result.stderr
+    line = next(x for x in result.stdout.splitlines() if x.startswith('calibration on'))
+    calibrated = float(line.split('nominal, ')[1].split(' mm')[0])
+    assert calibrated < 15.0, line
+    assert (tmp_path / 'side_step.calibration.json').is_file()
+    counts = bag_info(bag).message_counts
+    assert counts['/dynamics/joint_torques'] == counts['/kinematics/joint_kinematics'] == 203 - 8
+
+
+def test_gait_pipeline_unknown_plate_body_is_named(tmp_path: Path, data: Path) -> None:
+    result = launch(
+        'gait_pipeline.py',
+        '--c3d',
+        str(data / 'custom' / 'ChgtDirection04.c3d'),
+        '--model',
+        'custom',
+        '--height',
+        '1.78',
+        '--mass',
+        '80',
+        '--plates',
+        '1=LHoof',
+        '--tables',
+        str(data / 'custom'),
+        '--rate',
+        '0',
+        '--record',
+        str(tmp_path / 'bag'),
+        timeout=120,
+    )
+    assert result.returncode != 0
+    assert 'LHoof' in result.stderr
