@@ -185,17 +185,26 @@ class InverseKinematics:
             out[i] = (body.placement.inverse() * frame.placement).translation
         return out
 
-    def markers_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Marker positions (M, 3) in ground and their Jacobian (3M, n) with respect to q."""
-        q_pin, _, _ = self.multibody.expand(q[None, :])
-        coupling = self.multibody.coupling(q[None, :])[0][:, None] * self.incidence  # (nv, n)
-        pin.computeJointJacobians(self.model, self.data, q_pin[0])
-        # marker positions: oMi of their joint applied to their placement in it
+    def marker_positions(self, q: FloatArray) -> FloatArray:
+        """Marker positions (M, 3) in ground at coordinates q (n,)."""
+        q_pin, _, _ = self.multibody.terms(q[None, :])
+        pin.forwardKinematics(self.model, self.data, q_pin[0])
+        return self._positions()
+
+    def _positions(self) -> FloatArray:
+        # oMi of each marker's joint applied to its placement in it
         rotations = np.stack([self.data.oMi[j].rotation for j in self.joints])
         origins = np.stack([self.data.oMi[j].translation for j in self.joints])
-        positions = (
+        return np.asarray(
             np.einsum('mij,mj->mi', rotations[self.joint_of], self.offsets) + origins[self.joint_of]
         )
+
+    def markers_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Marker positions (M, 3) in ground and their Jacobian (3M, n) with respect to q."""
+        q_pin, slopes, _ = self.multibody.terms(q[None, :])
+        coupling = slopes[0][:, None] * self.incidence  # (nv, n)
+        pin.computeJointJacobians(self.model, self.data, q_pin[0])
+        positions = self._positions()
         # joint Jacobians in world axes about the world origin: v_p = v_O + w x p
         joint_jacobians = np.stack(
             [

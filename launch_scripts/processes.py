@@ -10,6 +10,7 @@ caller says otherwise; Ctrl-C (SIGINT) or SIGTERM stops every node started.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
 
 DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'OFF', 'SYSTEM_DEFAULT')
 STOP_TIMEOUT = 10.0  # s
+PR_SET_PDEATHSIG = 1  # prctl option, <linux/prctl.h>
 
 
 def ros_value(value: object) -> str:
@@ -74,8 +76,16 @@ class NodeProcesses:
     def start(
         self, name: str, module: str, parameters: Mapping[str, object]
     ) -> subprocess.Popen[bytes]:
-        """Start node module ``kinestream.nodes.<module>`` as process ``name``."""
-        process = subprocess.Popen(node_command(module, parameters), env=self._env)
+        """Start node module ``kinestream.nodes.<module>`` as process ``name``.
+
+        On Linux the node gets SIGTERM if this process dies, even by SIGKILL:
+        no node outlives the launch script.
+        """
+        process = subprocess.Popen(
+            node_command(module, parameters),
+            env=self._env,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509 - it only calls prctl
+        )
         self.processes[name] = process
         return process
 
@@ -133,6 +143,12 @@ class NodeProcesses:
     ) -> None:
         with contextlib.suppress(KeyboardInterrupt):
             self.stop_all()
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: ask Linux to send SIGTERM when the parent dies."""
+    if sys.platform.startswith('linux'):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _raise_interrupt(*_: object) -> None:

@@ -9,6 +9,7 @@ the cubic through the four end knots), extrapolated linearly outside its knots.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -127,27 +128,62 @@ class SimmSpline:
     def __post_init__(self) -> None:
         object.__setattr__(self, '_coefficients', fmm_coefficients(self.x, self.y))
 
+    def _one(self, x: float) -> tuple[float, float, float]:
+        b, c, d = (coefficients.tolist() for coefficients in self._coefficients)
+        knots, values = self.x, self.y
+        if x < knots[0] or x > knots[-1]:
+            end = 0 if x < knots[0] else len(knots) - 1
+            return values[end] + (x - knots[end]) * b[end], b[end], 0.0
+        i = _segment(knots, x)
+        dx = x - knots[i]
+        return (
+            values[i] + dx * (b[i] + dx * (c[i] + dx * d[i])),
+            b[i] + dx * (2.0 * c[i] + 3.0 * dx * d[i]),
+            2.0 * c[i] + 6.0 * d[i] * dx,
+        )
+
     def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
         """Value (derivative 0), first (1) or second (2) derivative at every x."""
+        return self.all(x)[derivative]
+
+    def all(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Value, first and second derivative at every x, from one search of the knots."""
+        if np.size(x) == 1:  # one frame (streaming): plain floats are many times faster
+            f, d1, d2 = self._one(float(np.asarray(x).reshape(-1)[0]))
+            shape = np.shape(x)
+            return np.full(shape, f), np.full(shape, d1), np.full(shape, d2)
         knots, values = np.asarray(self.x), np.asarray(self.y)
         b, c, d = self._coefficients
         x = np.asarray(x, dtype=np.float64)
         i = np.clip(np.searchsorted(knots, x, side='right') - 1, 0, len(knots) - 2)
         dx = x - knots[i]
         inside = (x >= knots[0]) & (x <= knots[-1])
-        below = x < knots[0]
-        if derivative == 0:
-            cubic = values[i] + dx * (b[i] + dx * (c[i] + dx * d[i]))
-            line = np.where(
-                below, values[0] + (x - knots[0]) * b[0], values[-1] + (x - knots[-1]) * b[-1]
-            )
-        elif derivative == 1:
-            cubic = b[i] + dx * (2.0 * c[i] + 3.0 * dx * d[i])
-            line = np.where(below, b[0], b[-1])
-        else:
-            cubic = 2.0 * c[i] + 6.0 * d[i] * dx
-            line = np.zeros(x.shape)
-        return np.asarray(np.where(inside, cubic, line), dtype=np.float64)
+        # outside the knots: the straight line of the end slope
+        end = np.where(x < knots[0], 0, len(knots) - 1)
+        value = np.where(
+            inside,
+            values[i] + dx * (b[i] + dx * (c[i] + dx * d[i])),
+            values[end] + (x - knots[end]) * b[end],
+        )
+        first = np.where(inside, b[i] + dx * (2.0 * c[i] + 3.0 * dx * d[i]), b[end])
+        second = np.where(inside, 2.0 * c[i] + 6.0 * d[i] * dx, 0.0)
+        return value, first, second
+
+
+def _segment(knots: tuple[float, ...], x: float) -> int:
+    return min(max(bisect_right(knots, x) - 1, 0), len(knots) - 2)
+
+
+def value_and_derivatives(
+    function: Function, x: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """f, f' and f'' at every x, in one pass when the function can."""
+    if isinstance(function, Multiplier):
+        f, d1, d2 = value_and_derivatives(function.function, x)
+        return function.scale * f, function.scale * d1, function.scale * d2
+    if isinstance(function, SimmSpline):
+        return function.all(x)
+    return function(x), function(x, 1), function(x, 2)
 
 
 def fmm_coefficients(

@@ -22,7 +22,13 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
-from kinestream.core.model.functions import Constant, Function, Linear, Multiplier
+from kinestream.core.model.functions import (
+    Constant,
+    Function,
+    Linear,
+    Multiplier,
+    value_and_derivatives,
+)
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
 
 if TYPE_CHECKING:
@@ -74,25 +80,25 @@ class Multibody:
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         u = np.zeros_like(q) if u is None else np.atleast_2d(u)
         udot = np.zeros_like(q) if udot is None else np.atleast_2d(udot)
-        x, xd, xdd = q[:, self.drivers], u[:, self.drivers], udot[:, self.drivers]
+        xd, xdd = u[:, self.drivers], udot[:, self.drivers]
+        q_pin, slopes, curvatures = self.terms(q)
+        return q_pin, slopes * xd, curvatures * xd**2 + slopes * xdd
+
+    def terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(F, nv) Pinocchio configuration f_k(q), and the first and second derivatives of f_k."""
+        x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
         q_pin = x.copy()
-        v_pin = xd.copy()
-        a_pin = xdd.copy()
+        slopes = np.ones_like(x)
+        curvatures = np.zeros_like(x)
         for k in self.coupled:
-            function = self.functions[k]
-            d1 = function(x[:, k], 1)
-            q_pin[:, k] = function(x[:, k])
-            v_pin[:, k] = d1 * xd[:, k]
-            a_pin[:, k] = function(x[:, k], 2) * xd[:, k] ** 2 + d1 * xdd[:, k]
-        return q_pin, v_pin, a_pin
+            q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
+                self.functions[k], x[:, k]
+            )
+        return q_pin, slopes, curvatures
 
     def coupling(self, q: FloatArray) -> FloatArray:
         """(F, nv) df_k/dq of each Pinocchio dof with respect to its driving coordinate."""
-        x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
-        slopes = np.ones_like(x)
-        for k in self.coupled:
-            slopes[:, k] = self.functions[k](x[:, k], 1)
-        return slopes
+        return self.terms(q)[1]
 
     def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
         """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""

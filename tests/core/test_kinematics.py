@@ -45,7 +45,7 @@ def test_kinematics_markers_match_opensim_positions(so_model, data: Path) -> Non
     names = [h[:-2] for h in p_header[1::3]]
     ik = InverseKinematics(multibody, model_markers(osim), names)
     expected = positions[:, 1:].reshape(len(positions), -1, 3)
-    ours = np.stack([ik.markers_and_jacobian(frame)[0] for frame in q[:, 1:]])
+    ours = np.stack([ik.marker_positions(frame) for frame in q[:, 1:]])
     # OpenSim's values carry 8 significant digits
     np.testing.assert_allclose(ours, expected[:, ik.columns], atol=2e-7)
 

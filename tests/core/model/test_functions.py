@@ -1,0 +1,70 @@
+"""OpenSim's functions: SimmSpline interpolates, its derivatives are consistent, one x = many x."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kinestream.core.model.functions import Linear, Multiplier, SimmSpline, value_and_derivatives
+
+# gait2392's knee_r translation1 knots, from the model file
+KNOTS = (
+    -2.0944,
+    -1.74533,
+    -1.39626,
+    -1.0472,
+    -0.698132,
+    -0.349066,
+    -0.174533,
+    0.197344,
+    0.337395,
+    0.490178,
+    1.52146,
+    2.0944,
+)
+VALUES = (
+    -0.0032,
+    0.00179,
+    0.00411,
+    0.0041,
+    0.00212,
+    -0.001,
+    -0.0031,
+    -0.005227,
+    -0.005435,
+    -0.005574,
+    -0.005435,
+    -0.00525,
+)
+
+
+def test_functions_spline_interpolates_its_knots() -> None:
+    spline = SimmSpline(KNOTS, VALUES)
+    np.testing.assert_allclose(spline(np.array(KNOTS)), VALUES, atol=1e-15)
+
+
+def test_functions_spline_derivatives_match_finite_differences() -> None:
+    spline = SimmSpline(KNOTS, VALUES)
+    x = np.linspace(-2.0, 2.0, 33)
+    h = 1e-6
+    np.testing.assert_allclose(spline(x, 1), (spline(x + h) - spline(x - h)) / (2 * h), atol=1e-8)
+    np.testing.assert_allclose(
+        spline(x, 2), (spline(x + h, 1) - spline(x - h, 1)) / (2 * h), atol=1e-6
+    )
+
+
+def test_functions_spline_one_point_equals_many() -> None:
+    spline = SimmSpline(KNOTS, VALUES)
+    x = np.linspace(-3.0, 3.0, 41)  # inside and outside the knots
+    many = np.array(spline.all(x))
+    one = np.array([[part[0] for part in spline.all(np.array([v]))] for v in x]).T
+    np.testing.assert_allclose(one, many, atol=1e-15)
+
+
+def test_functions_multiplier_scales_every_derivative() -> None:
+    f = Multiplier(1.14724, SimmSpline(KNOTS, VALUES))
+    x = np.array([-0.5, 0.1])
+    for ours, plain in zip(
+        value_and_derivatives(f, x), SimmSpline(KNOTS, VALUES).all(x), strict=True
+    ):
+        np.testing.assert_allclose(ours, 1.14724 * plain)
+    np.testing.assert_allclose(value_and_derivatives(Linear(2.0, 1.0), x)[0], 2 * x + 1)
