@@ -23,8 +23,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from kinestream.core.capture import Capture, Markers
@@ -35,7 +33,12 @@ from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.opensim_files import grf_force_plates, read_table
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
-from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from kinestream.nodes.streamer import (
+    Streamer,
+    StreamingNode,
+    data_qos,
+    run_stream_node,
+)
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
 if TYPE_CHECKING:
@@ -44,7 +47,7 @@ if TYPE_CHECKING:
     from rclpy.publisher import Publisher
 
 
-class CoordinateReplay(Node):
+class CoordinateReplay(StreamingNode):
     """Publishes a coordinates file; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
@@ -53,19 +56,7 @@ class CoordinateReplay(Node):
         model = str(self.declare_parameter('model', '').value)
         grf = str(self.declare_parameter('grf', '').value)
         cutoff = float(self.declare_parameter('cutoff', 6.0).value)
-        options = StreamOptions(
-            rate=float(self.declare_parameter('rate', 1.0).value),
-            loop=bool(self.declare_parameter('loop', False).value),
-            first=int(self.declare_parameter('first_frame', 0).value),
-            last=int(self.declare_parameter('last_frame', -1).value),
-            start_paused=bool(self.declare_parameter('start_paused', False).value),
-            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
-            wait_topics=tuple(
-                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
-            ),
-            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
-        )
-        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        options = self.declare_stream_options()
         self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
         if not file or not model:
             msg = 'parameters file and model: give a coordinates .mot/.sto and its .osim model'
@@ -135,13 +126,6 @@ class CoordinateReplay(Node):
                 t, self._frame_id, names, (self.q[index], self.u[index], self.udot[index])
             ),
         )
-
-    def destroy_node(self) -> None:
-        """Stop streaming, then destroy the node."""
-        streamer = getattr(self, 'streamer', None)  # absent when construction failed
-        if streamer is not None:
-            streamer.stop()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

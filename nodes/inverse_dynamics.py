@@ -33,11 +33,11 @@ from sensor_msgs.msg import JointState
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
 from kinestream.core.model.external_loads import read_external_loads
-from kinestream.core.model.loading import load_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.plates import PlateSamples, parse_assignment, plate_loads, reference_point
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_state, stamp_seconds
+from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
@@ -61,23 +61,13 @@ class InverseDynamicsNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('inverse_dynamics', **kwargs)
-        model = str(self.declare_parameter('model', '').value)
         loads = str(self.declare_parameter('loads', '').value)
         plates: list[str] = (
             self.declare_parameter('plates', Parameter.Type.STRING_ARRAY).value or []
         )
         self._timeout = float(self.declare_parameter('plate_timeout', 1.0).value)
         self._use_plates = bool(self.declare_parameter('use_plates', True).value)
-        if not model:
-            msg = 'parameter model: give the .osim model, or custom'
-            raise KinestreamError(msg)
-        osim = load_model(
-            model,
-            tables=str(self.declare_parameter('custom_tables', '').value) or None,
-            height=float(self.declare_parameter('height', 0.0).value),
-            mass=float(self.declare_parameter('mass', 0.0).value),
-            calibration=str(self.declare_parameter('calibration', '').value) or None,
-        )
+        osim = declare_model(self)
         self.multibody = build_multibody(osim)
         self.assignment = assignment_from_loads(read_external_loads(loads)) if loads else {}
         self.assignment.update(parse_assignment(plates))

@@ -32,10 +32,10 @@ from sensor_msgs.msg import JointState
 from kinestream.core.errors import KinestreamError
 from kinestream.core.filtering import CausalDifferentiator
 from kinestream.core.kinematics import InverseKinematics, ModelMarker
-from kinestream.core.model.loading import load_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
+from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MarkerFrame
 
@@ -65,22 +65,12 @@ class InverseKinematicsNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('inverse_kinematics', **kwargs)
-        model = str(self.declare_parameter('model', '').value)
         weights: list[str] = (
             self.declare_parameter('weights', Parameter.Type.STRING_ARRAY).value or []
         )
         self._window = int(self.declare_parameter('window', 9).value)
         self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
-        if not model:
-            msg = 'parameter model: give the .osim model, or custom'
-            raise KinestreamError(msg)
-        osim = load_model(
-            model,
-            tables=str(self.declare_parameter('custom_tables', '').value) or None,
-            height=float(self.declare_parameter('height', 0.0).value),
-            mass=float(self.declare_parameter('mass', 0.0).value),
-            calibration=str(self.declare_parameter('calibration', '').value) or None,
-        )
+        osim = declare_model(self)
         self.multibody = build_multibody(osim)
         self._markers = [ModelMarker(m.name, m.body, m.location) for m in osim.markers]
         self._weights = parse_weights(weights)

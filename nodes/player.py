@@ -21,7 +21,6 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
@@ -29,7 +28,12 @@ from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos import qos_from_dict
-from kinestream.nodes.streamer import Streamer, StreamOptions, data_qos, run_stream_node
+from kinestream.nodes.streamer import (
+    Streamer,
+    StreamingNode,
+    data_qos,
+    run_stream_node,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -52,7 +56,7 @@ def playback_qos(topic: TopicInfo, rate: float) -> QoSProfile:
     return qos
 
 
-class BagPlayer(Node):
+class BagPlayer(StreamingNode):
     """Plays a recording; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
@@ -61,17 +65,7 @@ class BagPlayer(Node):
         topics: list[str] = (
             self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
         )
-        options = StreamOptions(
-            rate=float(self.declare_parameter('rate', 1.0).value),
-            loop=bool(self.declare_parameter('loop', False).value),
-            start_paused=bool(self.declare_parameter('start_paused', False).value),
-            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
-            wait_topics=tuple(
-                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
-            ),
-            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
-        )
-        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        options = self.declare_stream_options()
         if not bag:
             msg = 'parameter bag: empty; give a bag directory'
             raise KinestreamError(msg)
@@ -109,13 +103,6 @@ class BagPlayer(Node):
     def _message(self, index: int) -> Iterator[tuple[Publisher[Any], bytes]]:
         message = self._messages[index]
         yield self._outputs[message.topic], message.data
-
-    def destroy_node(self) -> None:
-        """Stop playing, then destroy the node."""
-        streamer = getattr(self, 'streamer', None)  # absent when construction failed
-        if streamer is not None:
-            streamer.stop()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -36,8 +36,6 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -48,6 +46,7 @@ from kinestream.core.bag.writer import BagWriter
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos import qos_to_dict, recording_qos
+from kinestream.nodes.spin import run_node
 from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus
 
@@ -250,27 +249,21 @@ class Recorder(Node):
         return path
 
 
+def _close(node: Recorder) -> int:
+    node.close()
+    return 2 if node.incomplete else 0
+
+
 def main(args: list[str] | None = None) -> int:
     """Record until shut down (SIGINT, SIGTERM) or until the replay reports it finished."""
-    rclpy.init(args=args)
-    try:
-        node = Recorder()
-    except KinestreamError as err:
-        print(f'recorder: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not node.done.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 2 if node.incomplete else 0
+    return run_node(
+        Recorder,
+        'recorder',
+        args,
+        executor=EventsExecutor,
+        done=lambda n: n.done.is_set(),
+        finish=_close,
+    )
 
 
 if __name__ == '__main__':

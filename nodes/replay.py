@@ -20,8 +20,6 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from kinestream.core.capture_files import read_capture
@@ -35,7 +33,7 @@ from kinestream.core.mocap_messages import (
 )
 from kinestream.nodes.streamer import (
     Streamer,
-    StreamOptions,
+    StreamingNode,
     data_qos,
     run_stream_node,
     step_range,
@@ -50,26 +48,14 @@ if TYPE_CHECKING:
     from kinestream.core.capture import Capture
 
 
-class CaptureReplay(Node):
+class CaptureReplay(StreamingNode):
     """Publishes a capture frame by frame; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('mocap_replay', **kwargs)
         file = str(self.declare_parameter('file', '').value)
         grf = str(self.declare_parameter('grf', '').value)
-        options = StreamOptions(
-            rate=float(self.declare_parameter('rate', 1.0).value),
-            loop=bool(self.declare_parameter('loop', False).value),
-            first=int(self.declare_parameter('first_frame', 0).value),
-            last=int(self.declare_parameter('last_frame', -1).value),
-            start_paused=bool(self.declare_parameter('start_paused', False).value),
-            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
-            wait_topics=tuple(
-                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
-            ),
-            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
-        )
-        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        options = self.declare_stream_options()
         self._frame_id = str(self.declare_parameter('frame_id', 'lab').value)
         viz_rate = float(self.declare_parameter('viz_rate', 30.0).value)
         preload = float(self.declare_parameter('preload_mb', 256.0).value) * 1e6
@@ -145,13 +131,6 @@ class CaptureReplay(Node):
             yield self._analogs, analog_frame(capture, index, self._frame_id)
         if self._viz is not None and index % self._stride == 0:
             yield self._viz, markers_view(capture, index, self._frame_id)
-
-    def destroy_node(self) -> None:
-        """Stop streaming, then destroy the node."""
-        streamer = getattr(self, 'streamer', None)  # absent when construction failed
-        if streamer is not None:
-            streamer.stop()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

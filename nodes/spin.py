@@ -1,12 +1,12 @@
-"""Running a node until it is shut down, with a clear error for bad parameters."""
+"""Running a node until it is shut down or done, with a clear error for bad parameters."""
 
 from __future__ import annotations
 
 import sys
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 
 from kinestream.core.errors import KinestreamError
 
@@ -15,9 +15,25 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
 
+N = TypeVar('N', bound='Node')
+SPIN_PERIOD = 0.1  # s between looks at ``done``
 
-def run_node(factory: Callable[[], Node], name: str, args: list[str] | None) -> int:
-    """Create the node and spin it until SIGINT or SIGTERM; 1 when it cannot be created."""
+
+def run_node(
+    factory: Callable[[], N],
+    name: str,
+    args: list[str] | None,
+    *,
+    executor: Callable[[], Executor] = SingleThreadedExecutor,
+    done: Callable[[N], bool] | None = None,
+    finish: Callable[[N], int] | None = None,
+) -> int:
+    """Create the node and spin it until SIGINT, SIGTERM or ``done(node)``.
+
+    ``finish(node)`` runs before the node is destroyed and gives the exit
+    code (0 without it); 1 when the node cannot be created (the message names
+    the parameter or file at fault).
+    """
     rclpy.init(args=args)
     try:
         node = factory()
@@ -25,13 +41,17 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None) -> 
         print(f'{name}: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    spinner = executor()
+    spinner.add_node(node)
+    code = 0
     try:
-        executor.spin()
+        while rclpy.ok() and not (done is not None and done(node)):
+            spinner.spin_once(timeout_sec=SPIN_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if finish is not None:
+            code = finish(node)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code

@@ -20,31 +20,29 @@ behind real time misses messages rather than delaying the replay).
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 from array import array
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, cast
+from typing import TYPE_CHECKING, Any
 
-import rclpy
 from builtin_interfaces.msg import Time
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from kinestream.core.errors import KinestreamError
 from kinestream.core.timeline import Schedule, sec_nanosec
+from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ReplayStatus
 from kinestream_msgs.srv import Seek
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Sequence
 
-    from rclpy.impl.rcutils_logger import RcutilsLogger
-    from rclpy.node import Node
     from rclpy.publisher import Publisher
 
 STATUS_QOS = QoSProfile(
@@ -369,40 +367,57 @@ class Streamer:
         self._finished.set()
 
 
-class StreamNode(Protocol):
-    """A node that streams: the replay and the player."""
+class StreamingNode(Node):
+    """A node that streams a timeline (the replays and the player): stream parameters, cleanup."""
 
     streamer: Streamer
     exit_on_finish: bool
 
-    def get_logger(self) -> RcutilsLogger: ...  # noqa: D102
-    def destroy_node(self) -> None: ...  # noqa: D102
+    def declare_stream_options(self) -> StreamOptions:
+        """Declare the stream parameters (and ``exit_on_finish``) and read them."""
+        self.exit_on_finish = bool(self.declare_parameter('exit_on_finish', False).value)
+        return StreamOptions(
+            rate=float(self.declare_parameter('rate', 1.0).value),
+            loop=bool(self.declare_parameter('loop', False).value),
+            first=int(self.declare_parameter('first_frame', 0).value),
+            last=int(self.declare_parameter('last_frame', -1).value),
+            start_paused=bool(self.declare_parameter('start_paused', False).value),
+            wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            wait_topics=tuple(
+                self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
+            ),
+            wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+
+    def destroy_node(self) -> None:
+        """Stop streaming, then destroy the node."""
+        streamer = getattr(self, 'streamer', None)  # absent when construction failed
+        if streamer is not None:
+            streamer.stop()
+        super().destroy_node()
 
 
-def run_stream_node(factory: Callable[[], Node], name: str, args: list[str] | None) -> int:
-    """Spin a streaming node until shut down (or finished, with exit_on_finish); 1 on bad input."""
-    rclpy.init(args=args)
-    try:
-        node = factory()
-    except (KinestreamError, ValueError) as err:
-        print(f'{name}: {err}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    stream = cast('StreamNode', node)
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not (stream.exit_on_finish and stream.streamer.finished.is_set()):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if (
-            stream.exit_on_finish
-            and node.context.ok()
-            and not stream.streamer.acknowledged(EXIT_ACK_TIMEOUT)
-        ):
-            node.get_logger().warning('exiting before every subscriber acknowledged every message')
-        node.destroy_node()
-        rclpy.try_shutdown()
+def _finished(node: StreamingNode) -> bool:
+    return node.exit_on_finish and node.streamer.finished.is_set()
+
+
+def _drain(node: StreamingNode) -> int:
+    if (
+        node.exit_on_finish
+        and node.context.ok()
+        and not node.streamer.acknowledged(EXIT_ACK_TIMEOUT)
+    ):
+        node.get_logger().warning('exiting before every subscriber acknowledged every message')
     return 0
+
+
+def run_stream_node(factory: Callable[[], StreamingNode], name: str, args: list[str] | None) -> int:
+    """Spin a streaming node until shut down (or finished, with exit_on_finish); 1 on bad input."""
+    return run_node(
+        factory,
+        name,
+        args,
+        executor=lambda: MultiThreadedExecutor(num_threads=2),
+        done=_finished,
+        finish=_drain,
+    )

@@ -17,6 +17,7 @@ from scipy.interpolate import CubicSpline
 
 from kinestream.core.dynamics import BodyLoad
 from kinestream.core.errors import ModelError
+from kinestream.core.model.osim import GROUND
 from kinestream.core.opensim_files import read_table
 
 if TYPE_CHECKING:
@@ -25,8 +26,6 @@ if TYPE_CHECKING:
     from kinestream.core.opensim_files import Table
 
     FloatArray = npt.NDArray[np.float64]
-
-GROUND = 'ground'
 
 
 @dataclass(frozen=True, slots=True)
