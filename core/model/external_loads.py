@@ -7,7 +7,6 @@ points and torques expressed in ground are supported; others are refused by name
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,10 +16,12 @@ from scipy.interpolate import CubicSpline
 
 from kinestream.core.dynamics import BodyLoad
 from kinestream.core.errors import ModelError
-from kinestream.core.model.osim import GROUND
+from kinestream.core.model.osim import GROUND, parse_xml
 from kinestream.core.opensim_files import read_table
 
 if TYPE_CHECKING:
+    import xml.etree.ElementTree as ET
+
     import numpy.typing as npt
 
     from kinestream.core.opensim_files import Table
@@ -61,15 +62,7 @@ def read_external_loads(path: Path | str) -> ExternalLoads:
 
     """
     path = Path(path)
-    try:
-        root = ET.parse(path).getroot()  # noqa: S314 - the user's own setup file
-    except FileNotFoundError as err:
-        msg = f'{path}: no such file'
-        raise ModelError(msg) from err
-    except ET.ParseError as err:
-        msg = f'{path}: not well-formed XML: {err}'
-        raise ModelError(msg) from err
-    loads = root.find('ExternalLoads')
+    loads = parse_xml(path).find('ExternalLoads')
     if loads is None:
         msg = f'{path}: no <ExternalLoads>'
         raise ModelError(msg)

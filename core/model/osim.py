@@ -359,6 +359,23 @@ def tree_order(joints: tuple[Joint, ...] | list[Joint], path: Path) -> tuple[Joi
     return tuple(ordered)
 
 
+def parse_xml(path: Path) -> ET.Element:
+    """The root element of an OpenSim XML file (model, setup, loads).
+
+    Raises:
+        ModelError: the file is missing or not well-formed XML.
+
+    """
+    try:
+        return ET.parse(path).getroot()  # noqa: S314 - the user's own model and setup files
+    except FileNotFoundError as err:
+        msg = f'{path}: no such file'
+        raise ModelError(msg) from err
+    except ET.ParseError as err:
+        msg = f'{path}: not well-formed XML: {err}'
+        raise ModelError(msg) from err
+
+
 def read_osim(path: Path | str) -> OsimModel:
     """Read an OpenSim model file.
 
@@ -369,14 +386,7 @@ def read_osim(path: Path | str) -> OsimModel:
     """
     path = Path(path)
     reader = _Reader(path)
-    try:
-        root = ET.parse(path).getroot()  # noqa: S314 - model files are the user's own
-    except FileNotFoundError as err:
-        msg = f'{path}: no such file'
-        raise ModelError(msg) from err
-    except ET.ParseError as err:
-        msg = f'{path}: not well-formed XML: {err}'
-        raise ModelError(msg) from err
+    root = parse_xml(path)
     model = root.find('Model')
     if model is None:
         reader.fail('OpenSimDocument', 'no <Model>')
