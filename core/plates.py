@@ -27,13 +27,17 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, slots=True)
 class PlateSamples:
-    """One plate over S samples: times (S,) s, force (S, 3) N, moment (S, 3) N m about ``point``."""
+    """One plate over S samples: times (S,) s, force (S, 3) N, moment (S, 3) N m about ``point``.
+
+    ``cop``: (S, 3) centre of pressure, m, NaN where the plate is unloaded (optional).
+    """
 
     name: str
     times: FloatArray
     force: FloatArray
     moment: FloatArray
     point: FloatArray
+    cop: FloatArray | None = None
 
 
 def reference_point(plate_type: int, corners: FloatArray) -> FloatArray:
@@ -57,6 +61,26 @@ def parse_assignment(entries: Sequence[str]) -> dict[str, str]:
             msg = f'plate assignment {entry!r}: expected plate=body, e.g. 1=calcn_l'
             raise ModelError(msg)
         assignment[plate.strip()] = body.strip()
+    return assignment
+
+
+def assign_by_proximity(
+    plates: Sequence[PlateSamples], time: float, bodies: Mapping[str, FloatArray]
+) -> dict[str, str]:
+    """Each loaded plate at ``time`` s to the body nearest its centre of pressure.
+
+    ``bodies``: name to (3,) ground-frame position, m. Unloaded plates are left out.
+    """
+    names = list(bodies)
+    positions = np.stack([bodies[n] for n in names])
+    assignment = {}
+    for plate in plates:
+        if plate.cop is None or plate.times.size == 0:
+            continue
+        sample = int(np.argmin(np.abs(plate.times - time)))
+        cop = plate.cop[sample]
+        if np.isfinite(cop).all():
+            assignment[plate.name] = names[int(np.argmin(np.linalg.norm(positions - cop, axis=1)))]
     return assignment
 
 

@@ -12,7 +12,9 @@ efforts: N m, N for translations, every coordinate) and ``dynamics/residuals``
 Parameters: ``model`` (.osim, or ``custom`` with ``custom_tables``,
 ``height``, ``mass``, ``calibration``), ``loads`` (an ExternalLoads .xml: its force
 identifiers name the plates, ``ground_force_v`` -> plate ``ground``) or
-``plates`` (['1=calcn_l', '2=calcn_r']), ``plate_timeout`` (s), ``use_plates``
+``plates`` (['1=calcn_l', '2=calcn_r'], or ['auto']: each loaded plate, frame by
+frame, to the body of ``feet`` nearest its centre of pressure), ``plate_timeout``
+(s), ``use_plates``
 (false: no ground reactions at all), ``wait_for_subscribers`` and
 ``wait_timeout`` (hold the outputs until that many subscribers: :mod:`kinestream.nodes.gate`).
 """
@@ -34,7 +36,13 @@ from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.plates import PlateSamples, parse_assignment, plate_loads, reference_point
+from kinestream.core.plates import (
+    PlateSamples,
+    assign_by_proximity,
+    parse_assignment,
+    plate_loads,
+    reference_point,
+)
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_state, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
@@ -49,6 +57,7 @@ OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 PLATE_HISTORY = 2.0  # s of plate samples kept
+AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
 
 
 def assignment_from_loads(loads: ExternalLoads) -> dict[str, str]:
@@ -70,8 +79,20 @@ class InverseDynamicsNode(Node):
         osim = declare_model(self)
         self.multibody = build_multibody(osim)
         self.assignment = assignment_from_loads(read_external_loads(loads)) if loads else {}
-        self.assignment.update(parse_assignment(plates))
-        unknown = {b for b in self.assignment.values() if b not in self.multibody.body_frames}
+        self.auto = plates == [AUTO]
+        self.assignment.update({} if self.auto else parse_assignment(plates))
+        feet: list[str] = self.declare_parameter('feet', Parameter.Type.STRING_ARRAY).value or [
+            b for b in self.multibody.body_frames if 'calcn' in b or b.endswith('Foot')
+        ]
+        self.feet = feet
+        if self.auto and not feet:
+            msg = 'plates auto: no foot body (parameter feet) to assign the plates to'
+            raise KinestreamError(msg)
+        unknown = {
+            b
+            for b in [*self.assignment.values(), *self.feet]
+            if b not in self.multibody.body_frames
+        }
         if unknown:
             known = ', '.join(self.multibody.body_frames)
             msg = f'plate assignment: no body {", ".join(sorted(unknown))} in the model ({known})'
@@ -113,7 +134,7 @@ class InverseDynamicsNode(Node):
             return
         times = start + np.arange(message.samples) / message.sample_rate
         for plate in message.plates:
-            if plate.name not in self.assignment:
+            if not self.auto and plate.name not in self.assignment:
                 if plate.name not in self._unassigned:
                     self._unassigned.add(plate.name)
                     self.get_logger().warning(
@@ -126,6 +147,11 @@ class InverseDynamicsNode(Node):
                 force=np.asarray(plate.force).reshape(-1, 3),
                 moment=np.asarray(plate.moment).reshape(-1, 3),
                 point=reference_point(plate.type, np.asarray(plate.corners)),
+                cop=np.where(
+                    np.asarray(plate.cop_valid, dtype=bool)[:, None],
+                    np.asarray(plate.center_of_pressure).reshape(-1, 3),
+                    np.nan,
+                ),
             )
             history = self._plates.setdefault(plate.name, deque())
             history.append(samples)
@@ -177,9 +203,15 @@ class InverseDynamicsNode(Node):
                             force=np.concatenate([p.force for p in parts]),
                             moment=np.concatenate([p.moment for p in parts]),
                             point=parts[-1].point,
+                            cop=np.concatenate([p.cop for p in parts if p.cop is not None]),
                         )
                     )
-            loads = plate_loads(merged, self.assignment, np.array([t]))
+            assignment = (
+                assign_by_proximity(merged, t, self.multibody.body_origins(q[0], self.feet))
+                if self.auto
+                else self.assignment
+            )
+            loads = plate_loads(merged, assignment, np.array([t]))
         elif self._use_plates:
             self.frames_without_plates += 1
             self.get_logger().warning(

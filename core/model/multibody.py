@@ -32,6 +32,8 @@ from kinestream.core.model.functions import (
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     import numpy.typing as npt
 
     from kinestream.core.model.osim import Joint
@@ -99,6 +101,13 @@ class Multibody:
     def coupling(self, q: FloatArray) -> FloatArray:
         """(F, nv) df_k/dq of each Pinocchio dof with respect to its driving coordinate."""
         return self.terms(q)[1]
+
+    def body_origins(self, q: FloatArray, bodies: Sequence[str]) -> dict[str, FloatArray]:
+        """Ground-frame origins (3,) of ``bodies`` at coordinates q (n,), m."""
+        data = self.model.createData()
+        q_pin, _, _ = self.terms(np.asarray(q, dtype=np.float64)[None, :])
+        pin.framesForwardKinematics(self.model, data, q_pin[0])
+        return {b: np.array(data.oMf[self.body_frames[b]].translation) for b in bodies}
 
     def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
         """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""

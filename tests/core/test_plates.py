@@ -32,3 +32,44 @@ def test_plates_reference_point() -> None:
     corners = np.array([[0, 0, 0], [0.6, 0, 0], [0.6, 0.4, 0], [0, 0.4, 0]], dtype=float)
     np.testing.assert_allclose(reference_point(2, corners.reshape(-1)), [0.3, 0.2, 0.0])
     np.testing.assert_allclose(reference_point(0, np.zeros(0)), np.zeros(3))
+
+
+def test_plates_automatic_assignment_matches_the_workshop(data) -> None:
+    """ChgtDirection04: CusToM's workshop assigns platform 1 to the left foot, 2 to the right."""
+    import logging  # noqa: PLC0415
+
+    from kinestream.core.c3d import read_c3d  # noqa: PLC0415
+    from kinestream.core.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.model.custom import custom_leg_model  # noqa: PLC0415
+    from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
+    from kinestream.core.plates import assign_by_proximity  # noqa: PLC0415
+
+    logging.disable(logging.WARNING)
+    folder = data / 'custom'
+    model = custom_leg_model(folder, height=1.78, mass=80.0)
+    multibody = build_multibody(model)
+    capture = read_c3d(folder / 'ChgtDirection04.c3d')
+    markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+    q = (
+        InverseKinematics(multibody, markers, capture.markers.labels)
+        .solve(capture.markers.positions)
+        .q
+    )
+    logging.disable(logging.NOTSET)
+    plates = capture.force_plates
+    samples = [
+        PlateSamples(
+            p.name,
+            plates.sampling.times,
+            p.force,
+            p.moment,
+            reference_point(p.type, p.corners.reshape(-1)),
+            np.where(p.cop_valid[:, None], p.center_of_pressure, np.nan),
+        )
+        for p in plates.plates
+    ]
+    seen: set[tuple[str, str]] = set()
+    for i in range(0, capture.n_frames, 5):
+        feet = multibody.body_origins(q[i], ['LFoot', 'RFoot'])
+        seen |= set(assign_by_proximity(samples, capture.frame_times[i], feet).items())
+    assert seen == {('1', 'LFoot'), ('2', 'RFoot')}
