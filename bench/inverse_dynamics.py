@@ -32,7 +32,7 @@ FOLDER = DATA / 'gait2392_id'
 OPENSIM_PYTHON = Path(
     os.environ.get('KINESTREAM_OPENSIM_PYTHON', ROOT / '.venv-opensim' / 'bin' / 'python')
 )
-REPEAT = 20
+REPEAT = 50
 
 
 def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
@@ -44,11 +44,11 @@ def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
     return min(times)
 
 
-def opensim_seconds() -> dict[str, object] | None:
+def opensim_run(script: str) -> dict[str, object] | None:
     if not OPENSIM_PYTHON.exists():
         return None
     result = subprocess.run(
-        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / 'opensim_id.py'), str(FOLDER)],
+        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / script), str(FOLDER)],
         capture_output=True,
         text=True,
         check=False,
@@ -90,7 +90,7 @@ def main() -> int:
     print(
         f'kinestream RNEA with GRF alone:                   {rnea_s / frames * 1e6:8.1f} us/frame'
     )
-    opensim = opensim_seconds()
+    opensim = opensim_run('opensim_id.py')
     if opensim is None:
         print(
             f'OpenSim: not run ({OPENSIM_PYTHON} absent; '
@@ -117,8 +117,26 @@ def main() -> int:
     print(
         f'kinestream IK, {len(ik.used)} markers, {multibody.nq} coordinates: '
         f'{ik_s / len(markers.positions) * 1e3:6.2f} ms/frame '
-        f'({result.iterations.mean():.1f} iterations; target <= 1 ms; OpenSim IK column not run)'
+        f'({result.iterations.mean():.1f} iterations; target <= 1 ms)'
     )
+    reference = opensim_run('opensim_ik.py')
+    if reference is not None:
+        frames = int(reference['frames'])
+        print(
+            f'OpenSim IK tool, same markers, weights 1:   {float(reference["seconds"]) / frames * 1e3:6.2f} ms/frame'
+        )
+        theirs = np.array(reference['q']).T
+        names = list(reference['coordinates'])
+        order = [names.index(c) for c in multibody.coordinates]
+        error = result.q - theirs[:, order]
+        error[:, multibody.rotational] = np.rad2deg(error[:, multibody.rotational])
+        error[:, ~multibody.rotational] *= 1e3
+        rms = np.sqrt(np.mean(error**2, axis=0))
+        worst = np.argsort(rms)[::-1][:6]
+        print(
+            '  kinestream vs OpenSim IK, same weights, RMS (deg; mm for translations): '
+            + ', '.join(f'{multibody.coordinates[i]} {rms[i]:.3f}' for i in worst)
+        )
     print('\nlargest difference per coordinate (N m; N for pelvis translations):')
     references = {
         'OpenSim 4.6': read_table(DATA / 'opensim_run_inverse_dynamics.sto'),

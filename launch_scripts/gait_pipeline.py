@@ -132,7 +132,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         '--grf', default='', help='ground reactions (.mot), with --trc or --coordinates'
     )
     parser.add_argument('--loads', default='', help='ExternalLoads (.xml): plate to body')
-    parser.add_argument('--plates', default='', help='plate to body, e.g. 1=LFoot,2=RFoot')
+    parser.add_argument(
+        '--plates', default='', help='plate to body, e.g. 1=LFoot,2=RFoot; auto: nearest foot'
+    )
     parser.add_argument('--height', type=float, default=0.0, help='subject height, m (custom)')
     parser.add_argument('--mass', type=float, default=0.0, help='subject mass, kg (custom)')
     parser.add_argument('--tables', default=str(DATA / 'custom'), help='CusToM tables folder')
@@ -154,7 +156,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         parser.error('--c3d needs --model custom, --height, --mass and --plates')
     if not args.c3d and not (args.grf and args.loads):
         parser.error('--trc and --coordinates need --grf and --loads')
-    if args.c3d:
+    if args.c3d and args.plates != 'auto':
         bodies = custom_leg_model(args.tables, height=args.height, mass=args.mass).bodies
         unknown = [b for b in parse_assignment(args.plates.split(',')).values() if b not in bodies]
         if unknown:
