@@ -122,9 +122,8 @@ def main() -> int:
     reference = opensim_run('opensim_ik.py')
     if reference is not None:
         frames = int(reference['frames'])
-        print(
-            f'OpenSim IK tool, same markers, weights 1:   {float(reference["seconds"]) / frames * 1e3:6.2f} ms/frame'
-        )
+        per_frame = float(reference['seconds']) / frames * 1e3
+        print(f'OpenSim IK tool, same markers, weights 1:   {per_frame:6.2f} ms/frame')
         theirs = np.array(reference['q']).T
         names = list(reference['coordinates'])
         order = [names.index(c) for c in multibody.coordinates]
