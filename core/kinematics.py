@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 LOG = logging.getLogger(__name__)
 MAX_ITERATIONS = 50
 STEP_TOLERANCE = 1e-6  # rad or m
-COST_TOLERANCE = 1e-9  # relative decrease of the cost that ends the iteration
+COST_TOLERANCE = 1e-7  # relative decrease of the cost that ends the iteration
 DAMPING = 1e-9
 UNIFORM_TOLERANCE = 1e-9  # a Jacobian column equal for every marker: a root translation
 
