@@ -213,7 +213,12 @@ class InverseKinematics:
             ]
         )[self.joint_of]
         linear, angular = joint_jacobians[:, :3], joint_jacobians[:, 3:]
-        jacobian = linear - np.cross(positions[:, :, None], angular, axis=1)
+        # linear - p x angular, written out (np.cross is slow on small arrays)
+        px, py, pz = (positions[:, k, None] for k in range(3))
+        ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
+        jacobian = linear - np.stack(
+            [py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1
+        )
         return positions, jacobian.reshape(-1, self.model.nv) @ coupling
 
     def solve_frame(self, targets: FloatArray, q: FloatArray) -> tuple[FloatArray, int, bool]:

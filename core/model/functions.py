@@ -128,7 +128,8 @@ class SimmSpline:
     def __post_init__(self) -> None:
         object.__setattr__(self, '_coefficients', fmm_coefficients(self.x, self.y))
 
-    def _one(self, x: float) -> tuple[float, float, float]:
+    def one(self, x: float) -> tuple[float, float, float]:
+        """Value, first and second derivative at one x, as floats."""
         b, c, d = (coefficients.tolist() for coefficients in self._coefficients)
         knots, values = self.x, self.y
         if x < knots[0] or x > knots[-1]:
@@ -149,7 +150,7 @@ class SimmSpline:
     def all(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Value, first and second derivative at every x, from one search of the knots."""
         if np.size(x) == 1:  # one frame (streaming): plain floats are many times faster
-            f, d1, d2 = self._one(float(np.asarray(x).reshape(-1)[0]))
+            f, d1, d2 = self.one(float(np.asarray(x).reshape(-1)[0]))
             shape = np.shape(x)
             return np.full(shape, f), np.full(shape, d1), np.full(shape, d2)
         knots, values = np.asarray(self.x), np.asarray(self.y)
@@ -184,6 +185,17 @@ def value_and_derivatives(
     if isinstance(function, SimmSpline):
         return function.all(x)
     return function(x), function(x, 1), function(x, 2)
+
+
+def scalar_value_and_derivatives(function: Function, x: float) -> tuple[float, float, float]:
+    """f, f' and f'' at one x, as floats."""
+    if isinstance(function, Multiplier):
+        f, d1, d2 = scalar_value_and_derivatives(function.function, x)
+        return function.scale * f, function.scale * d1, function.scale * d2
+    if isinstance(function, SimmSpline):
+        return function.one(x)
+    values = value_and_derivatives(function, np.array([x]))
+    return float(values[0][0]), float(values[1][0]), float(values[2][0])
 
 
 def fmm_coefficients(

@@ -27,6 +27,7 @@ from kinestream.core.model.functions import (
     Function,
     Linear,
     Multiplier,
+    scalar_value_and_derivatives,
     value_and_derivatives,
 )
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
@@ -92,10 +93,16 @@ class Multibody:
         q_pin = x.copy()
         slopes = np.ones_like(x)
         curvatures = np.zeros_like(x)
+        one = x.shape[0] == 1  # one frame (inverse kinematics): plain floats
         for k in self.coupled:
-            q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
-                self.functions[k], x[:, k]
-            )
+            if one:
+                q_pin[0, k], slopes[0, k], curvatures[0, k] = scalar_value_and_derivatives(
+                    self.functions[k], float(x[0, k])
+                )
+            else:
+                q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
+                    self.functions[k], x[:, k]
+                )
         return q_pin, slopes, curvatures
 
     def coupling(self, q: FloatArray) -> FloatArray:
