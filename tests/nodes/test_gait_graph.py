@@ -163,3 +163,58 @@ def test_gait_graph_agrees_with_opensim(recorded, data: Path) -> None:
         'pelvis_ty',
         'pelvis_tz',
     ]
+
+
+def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, data: Path) -> None:
+    """No plate stream at all: after plate_timeout the frames are solved without GRF, none lost."""
+    import time  # noqa: PLC0415
+
+    from conftest import wait_for  # noqa: PLC0415
+    from rclpy.node import Node  # noqa: PLC0415
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
+    from sensor_msgs.msg import JointState  # noqa: PLC0415
+
+    folder = data / 'opensim' / 'gait2392_id'
+    model = folder / 'OutputReference' / 'subject01_simbody.osim'
+    dynamics = InverseDynamicsNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('model', value=str(model)),
+            Parameter('loads', value=str(folder / 'subject01_walk1_grf.xml')),
+            Parameter('plate_timeout', value=0.3),
+        ],
+    )
+    listener = Node('torque_listener', context=ros_context)
+    torques: list[JointState] = []
+    listener.create_subscription(
+        JointState,
+        '/dynamics/joint_torques',
+        torques.append,
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
+    for node in (dynamics, listener):
+        executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    replay = CoordinateReplay(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('file', value=str(folder / 'subject01_walk1_ik.mot')),
+            Parameter('model', value=str(model)),
+            Parameter('rate', value=0.0),
+            Parameter('last_frame', value=19),
+            Parameter('wait_for_subscribers', value=1),
+            Parameter('wait_topics', value=['/kinematics/joint_kinematics']),
+        ],
+    )
+    executor.add_node(replay)
+    started = time.monotonic()
+    try:
+        wait_for(lambda: len(torques) == 20, TIMEOUT, '20 torque frames')
+    finally:
+        executor.shutdown()
+        for node in (replay, dynamics, listener):
+            node.destroy_node()
+    assert time.monotonic() - started >= 0.3  # they waited for the plates first
+    assert dynamics.frames_without_plates == 20
+    assert all(np.isfinite(m.effort).all() for m in torques)
