@@ -6,7 +6,8 @@ import sys
 from typing import TYPE_CHECKING, TypeVar
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
 
 from kinestream.core.errors import KinestreamError
 
@@ -24,11 +25,14 @@ def run_node(
     name: str,
     args: list[str] | None,
     *,
-    executor: Callable[[], Executor] = SingleThreadedExecutor,
+    executor: Callable[[], Executor] = EventsExecutor,
     done: Callable[[N], bool] | None = None,
     finish: Callable[[N], int] | None = None,
 ) -> int:
     """Create the node and spin it until SIGINT, SIGTERM or ``done(node)``.
+
+    The default executor is rclpy's EventsExecutor: it hands each message to
+    its callback as it comes, several times faster than the wait-set executors.
 
     ``finish(node)`` runs before the node is destroyed and gives the exit
     code (0 without it); 1 when the node cannot be created (the message names

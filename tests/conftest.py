@@ -53,3 +53,30 @@ def ros_context() -> Iterator[object]:
     rclpy.init(context=context)
     yield context
     rclpy.try_shutdown(context=context)
+
+
+class Spinner:
+    """An EventsExecutor spun on a thread of its own until ``stop()`` (nodes can be added live)."""
+
+    def __init__(self, context: object, nodes: list[object]) -> None:
+        import threading  # noqa: PLC0415
+
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+
+        self.executor = EventsExecutor(context=context)
+        for node in nodes:
+            self.executor.add_node(node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def add(self, node: object) -> None:
+        self.executor.add_node(node)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(10)

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from conftest import Spinner, wait_for
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
@@ -62,10 +63,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, data: Path):
             Parameter('loads', value=str(folder / 'subject01_walk1_grf.xml')),
         ],
     )
-    executor = MultiThreadedExecutor(num_threads=3, context=context)
-    executor.add_node(recorder)
-    executor.add_node(dynamics)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = Spinner(context, [recorder, dynamics])
     replay = CoordinateReplay(
         context=context,
         parameter_overrides=[
@@ -78,14 +76,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, data: Path):
             Parameter('wait_topics', value=['/kinematics/joint_kinematics', '/mocap/force_plates']),
         ],
     )
-    executor.add_node(replay)
-    frames = 76
-    deadline = __import__('time').monotonic() + TIMEOUT
-    while recorder.counts.get('/dynamics/joint_torques', 0) < frames:
-        assert __import__('time').monotonic() < deadline, f'graph stalled: {recorder.counts}'
-        __import__('time').sleep(0.01)
+    spinner.add(replay)
+    wait_for(lambda: recorder.counts.get('/dynamics/joint_torques', 0) >= 76, TIMEOUT, '76 torques')
     recorder.close()
-    executor.shutdown()
+    spinner.stop()
     for node in (replay, dynamics, recorder):
         node.destroy_node()
     rclpy.try_shutdown(context=context)
@@ -169,7 +163,6 @@ def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, da
     """No plate stream at all: after plate_timeout the frames are solved without GRF, none lost."""
     import time  # noqa: PLC0415
 
-    from conftest import wait_for  # noqa: PLC0415
     from rclpy.node import Node  # noqa: PLC0415
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
     from sensor_msgs.msg import JointState  # noqa: PLC0415

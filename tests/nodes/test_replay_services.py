@@ -64,6 +64,7 @@ def call(client, kind, name: str, request):
     assert service.wait_for_service(timeout_sec=TIMEOUT), f'{name} not available'
     future = service.call_async(request)
     wait_for(future.done, TIMEOUT, f'{name} to answer')
+    client.destroy_client(service)
     return future.result()
 
 
@@ -76,8 +77,14 @@ def test_replay_services_pause_resume_seek(graph) -> None:
     assert call(client, Trigger, '/mocap_replay/resume', Trigger.Request()).success
     wait_for(lambda: len(frames) >= 20, TIMEOUT, '20 frames after resume')
     assert call(client, Trigger, '/mocap_replay/pause', Trigger.Request()).success
-    wait_for(lambda: statuses[-1].state == ReplayStatus.PAUSED, TIMEOUT, 'PAUSED after pause')
+    wait_for(
+        lambda: statuses[-1].state == ReplayStatus.PAUSED and statuses[-1].frames_published > 0,
+        TIMEOUT,
+        'PAUSED after pause',
+    )
     paused_at = statuses[-1].next_frame
+    published = statuses[-1].message_counts[statuses[-1].topics.index('/mocap/markers')]
+    wait_for(lambda: len(frames) == published, TIMEOUT, 'the frames published before the pause')
     answer = call(client, Seek, '/mocap_replay/seek', Seek.Request(frame=150))
     assert answer.success
     assert answer.next_frame == 150
