@@ -200,7 +200,11 @@ def main(argv: list[str] | None = None) -> int:
         module=module,
         parameters={**parameters, 'wait_for_subscribers': 2, 'wait_topics': waited},
         status_topic=status,
-        recorder={'finish_derived': [f'{topic}={source}' for topic in derived]},
+        recorder={
+            # the pipeline's own topics only: nothing else on the domain gets into the bag
+            'topics': sorted({*derived, *waited, status, KINEMATICS, '/kinematics/joint_states'}),
+            'finish_derived': [f'{topic}={source}' for topic in derived],
+        },
         nodes=extra,
     )
     if code == 0 and args.compare:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from kinestream.core.bag.reader import bag_info
 from kinestream.launch.processes import (
     add_stream_arguments,
     parse_stream_arguments,
@@ -32,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_stream_arguments(parser, argv)
     # an empty list has no type on the command line: topics only when given
     topics = {'topics': args.topics} if args.topics else {}
+    recorded = args.topics or [t.name for t in bag_info(args.bag).topics]
     return run_stream_graph(
         args,
         module='player',
@@ -41,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
             **({'wait_topics': args.topics} if args.topics else {}),
         },
         status_topic=STATUS_TOPIC,
-        recorder={'exclude': ['/rosout', '/parameter_events', STATUS_TOPIC], **topics},
+        # the played topics only: nothing else on the domain gets into the bag
+        recorder={'topics': recorded},
     )
 
 

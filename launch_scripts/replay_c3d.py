@@ -18,6 +18,8 @@ from kinestream.launch.processes import (
     run_stream_graph,
 )
 
+MOCAP_TOPICS = ['/mocap/markers', '/mocap/force_plates', '/mocap/analogs', '/mocap/markers_viz']
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run the graph; the exit code of the first node that failed, else 0."""
@@ -40,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
             'last_frame': args.last_frame,
         },
         status_topic='/mocap/replay_status',
+        # the replay's own topics only: nothing else on the domain gets into the bag
+        recorder={'topics': [*MOCAP_TOPICS, '/mocap/replay_status']},
     )
 
 
