@@ -13,7 +13,8 @@ Parameters
         is lost when the recorder is killed.
     discovery_period: seconds between looks for new topics.
     log_time: ``header`` (default): the message's header stamp, the capture
-        timeline (headerless messages take the last stamp seen); ``receive``:
+        timeline (headerless messages take the last stamp seen, or the first one
+        when they come before any); ``receive``:
         the wall-clock time of reception, as rosbag2 does.
     finish_on_status: a kinestream_msgs/ReplayStatus topic; once it reports
         FINISHED and every topic it lists has been recorded as many times as it
@@ -97,7 +98,8 @@ class Recorder(Node):
         self._exclude = {self.resolve_topic_name(t) for t in exclude}
         self._writer: BagWriter | None = None
         self._lock = threading.Lock()
-        self._last_stamp = 0
+        self._last_stamp: int | None = None
+        self._held: list[tuple[str, bytes]] = []
         self.counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._target: dict[str, int] | None = None
@@ -179,12 +181,24 @@ class Recorder(Node):
         by_header = self._log_time == 'header'
 
         def write(data: bytes) -> None:
-            if stamped:
-                self._last_stamp = header_stamp_ns(data)
-            log_time = self._last_stamp if by_header else time.time_ns()
             with self._lock:
                 if self._writer is None:
                     return
+                if stamped:
+                    self._last_stamp = header_stamp_ns(data)
+                    # headerless messages that came before any stamp take the first one
+                    for held_topic, held in self._held:
+                        self._writer.write(held_topic, held, log_time=self._last_stamp)
+                        self.counts[held_topic] += 1
+                    self._held.clear()
+                elif by_header and self._last_stamp is None:
+                    self._held.append((topic, data))
+                    return
+                log_time = (
+                    self._last_stamp
+                    if by_header and self._last_stamp is not None
+                    else time.time_ns()
+                )
                 self._writer.write(topic, data, log_time=log_time)
                 self.counts[topic] += 1
             if self._target is not None:
@@ -241,8 +255,12 @@ class Recorder(Node):
         """Close the bag, writing metadata.yaml; the bag directory, None if nothing was recorded."""
         with self._lock:
             writer, self._writer = self._writer, None
+            held, self._held = self._held, []
         if writer is None:
             return None
+        for topic, data in held:  # no stamp ever came: they keep the time of reception
+            writer.write(topic, data, log_time=time.time_ns())
+            self.counts[topic] += 1
         path = writer.close()
         total = sum(self.counts.values())
         self.get_logger().info(f'{path}: {total} messages on {len(self.counts)} topics')
