@@ -27,8 +27,9 @@ from kinestream.launch.processes import NodeProcesses
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data'))
 C3D = DATA / 'custom' / 'ChgtDirection04.c3d'
-RUNS = 9
-BARE_REPEAT = 5  # the bare pair sends the capture this many times over
+RUNS = 7
+PASSES = 5  # the graph replays the capture this many times over in a run (repeat), as the bare pair
+BARE_REPEAT = PASSES
 
 BARE_PUBLISHER = """
 import sys, time
@@ -84,6 +85,7 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
                 'rate': 0.0,
                 'wait_for_subscribers': 1,
                 'preload_mb': preload_mb,
+                'repeat': PASSES,
             },
         )
         code = graph.finish(main='recorder')
@@ -91,7 +93,7 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
         msg = f'graph run {index} failed with exit code {code}'
         raise RuntimeError(msg)
     times = [m.log_time for m in read_messages(bag) if m.topic == '/mocap/markers']
-    n_frames = read_c3d(C3D).n_frames
+    n_frames = read_c3d(C3D).n_frames * PASSES
     counts = bag_info(bag).message_counts
     dropped = sum(
         max(0, n_frames - counts.get(t, 0))
@@ -166,13 +168,13 @@ def main() -> int:
     )
     print(
         f'graph (replay -> recorder, rate 0): {fps:8.0f} frames/s  = {fps / rate:5.1f} x real time '
-        f'(median of {RUNS}; runs {", ".join(f"{r[0]:.0f}" for r in runs)})'
+        f'(median of {RUNS} runs of {PASSES} passes: {", ".join(f"{r[0]:.0f}" for r in runs)})'
     )
     print(
         f'  frames serialized while streaming (captures over preload_mb): {lazy_fps:8.0f} frames/s'
         f'  = {lazy_fps / rate:5.1f} x real time'
     )
-    print(f'dropped messages: {dropped} of {3 * capture.n_frames * 2 * RUNS}')
+    print(f'dropped messages: {dropped} of {3 * capture.n_frames * PASSES * 2 * RUNS}')
     print(f'bare rclpy pair, same messages: {bare:8.0f} frames/s  = {bare / rate:5.1f} x real time')
     print(f'graph / bare ceiling: {fps / bare:.2f}')
     verdicts = {

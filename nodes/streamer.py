@@ -71,7 +71,8 @@ class StreamOptions:
     Attributes:
         rate: 1.0 real time, 2.0 twice as fast, 0.0 as fast as the subscribers
             take it without loss.
-        loop: start again at ``first`` after ``last``.
+        loop: start again at ``first`` after ``last``, forever.
+        repeat: without ``loop``, play ``first`` to ``last`` this many times, then finish.
         first: first step published (index into the timeline).
         last: last step published, inclusive.
         start_paused: wait for ``~/resume`` before the first step.
@@ -84,6 +85,7 @@ class StreamOptions:
 
     rate: float = 1.0
     loop: bool = False
+    repeat: int = 1
     first: int = 0
     last: int = -1
     start_paused: bool = False
@@ -331,7 +333,7 @@ class Streamer:
                     self._wake.wait()
                     continue
                 if self._next > self._last:
-                    if not self._options.loop:
+                    if not self._options.loop and self._loops + 1 >= self._options.repeat:
                         return None
                     self._next = self._first
                     self._loops += 1
@@ -359,7 +361,8 @@ class Streamer:
         self.publish_status()
         while (step := self._next_step()) is not None:
             self._publish_step(step)
-            if step == self._last and not self._options.loop:
+            last_pass = self._loops + 1 >= self._options.repeat
+            if step == self._last and not self._options.loop and last_pass:
                 self._finish()
 
     def _finish(self) -> None:
@@ -379,6 +382,7 @@ class StreamingNode(Node):
         return StreamOptions(
             rate=float(self.declare_parameter('rate', 1.0).value),
             loop=bool(self.declare_parameter('loop', False).value),
+            repeat=max(1, int(self.declare_parameter('repeat', 1).value)),
             first=int(self.declare_parameter('first_frame', 0).value),
             last=int(self.declare_parameter('last_frame', -1).value),
             start_paused=bool(self.declare_parameter('start_paused', False).value),

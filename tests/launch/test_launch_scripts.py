@@ -311,9 +311,9 @@ def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> N
     assert all(np.isfinite(m.effort).all() for m in torques)
 
 
-def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
-    bag = tmp_path / 'side_step'
-    result = launch(
+def side_step(data: Path, plates: str, bag: Path) -> list[str]:
+    """gait_pipeline.py arguments for the side-step C3D with CusToM's legs."""
+    return [
         'gait_pipeline.py',
         '--c3d',
         str(data / 'custom' / 'ChgtDirection04.c3d'),
@@ -324,13 +324,20 @@ def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
         '--mass',
         '80',
         '--plates',
-        '1=LFoot,2=RFoot',
+        plates,
         '--tables',
         str(data / 'custom'),
         '--rate',
         '0',
         '--record',
         str(bag),
+    ]
+
+
+def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
+    bag = tmp_path / 'side_step'
+    result = launch(
+        *side_step(data, '1=LFoot,2=RFoot', bag),
     )
     assert result.returncode == 0, result.stderr
     line = next(x for x in result.stdout.splitlines() if x.startswith('calibration on'))
@@ -343,23 +350,7 @@ def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
 
 def test_gait_pipeline_unknown_plate_body_is_named(tmp_path: Path, data: Path) -> None:
     result = launch(
-        'gait_pipeline.py',
-        '--c3d',
-        str(data / 'custom' / 'ChgtDirection04.c3d'),
-        '--model',
-        'custom',
-        '--height',
-        '1.78',
-        '--mass',
-        '80',
-        '--plates',
-        '1=LHoof',
-        '--tables',
-        str(data / 'custom'),
-        '--rate',
-        '0',
-        '--record',
-        str(tmp_path / 'bag'),
+        *side_step(data, '1=LHoof', tmp_path / 'bag'),
         timeout=120,
     )
     assert result.returncode != 0

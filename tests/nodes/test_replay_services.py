@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import wait_for
+from conftest import Spinner, wait_for
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -173,3 +173,44 @@ def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) ->
         replay.destroy_node()
         node.destroy_node()
     assert frames[:35] == [*range(20, 30)] * 3 + [*range(20, 25)]
+
+
+def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
+    ros_context, data: Path
+) -> None:
+    replay = CaptureReplay(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('file', value=str(data / 'custom' / 'ChgtDirection04.c3d')),
+            Parameter('rate', value=0.0),
+            Parameter('repeat', value=3),
+            Parameter('first_frame', value=20),
+            Parameter('last_frame', value=24),
+            Parameter('wait_for_subscribers', value=1),
+            Parameter('wait_topics', value=['/mocap/markers']),
+        ],
+    )
+    node = Node('repeat_test', context=ros_context)
+    frames: list[int] = []
+    statuses: list[ReplayStatus] = []
+    node.create_subscription(
+        MarkerFrame,
+        '/mocap/markers',
+        lambda m: frames.append(m.frame_index),
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    node.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
+    spinner = Spinner(ros_context, [replay, node])
+    try:
+        wait_for(
+            lambda: bool(statuses) and statuses[-1].state == ReplayStatus.FINISHED,
+            TIMEOUT,
+            'FINISHED',
+        )
+        wait_for(lambda: len(frames) == 15, TIMEOUT, 'every frame')
+    finally:
+        spinner.stop()
+        replay.destroy_node()
+        node.destroy_node()
+    assert frames == [*range(20, 25)] * 3
+    assert statuses[-1].loops_completed == 2
