@@ -2,7 +2,8 @@
 
 Parameters: ``file``, ``grf`` (.mot for a .trc), ``rate`` (1.0 real time, 0 as
 fast as the subscribers take it without loss), ``loop``, ``first_frame``,
-``last_frame`` (-1 the end; 0-based indices into the file's frames),
+``last_frame`` (-1 the end; 0-based indices into the file's frames), ``repeat``
+(passes of the range before finishing),
 ``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_topics`` (the topics
 whose subscribers are waited for; default all), ``wait_timeout`` (s),
 ``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``preload_mb`` (serialize
