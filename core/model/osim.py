@@ -124,8 +124,8 @@ class OsimModel:
         return tuple(c for joint in self.joints for c in joint.coordinates)
 
 
-class _Reader:
-    """Parsing state: the file, for error messages."""
+class XmlReader:
+    """Reads values out of an OpenSim XML file; errors name the file and the element."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -213,7 +213,7 @@ def _body_name(path: str) -> str:
     return GROUND if name == GROUND else name
 
 
-def _frames(reader: _Reader, joint: ET.Element, where: str) -> dict[str, OffsetFrame]:
+def _frames(reader: XmlReader, joint: ET.Element, where: str) -> dict[str, OffsetFrame]:
     frames = {}
     for frame in joint.findall('frames/PhysicalOffsetFrame'):
         name = frame.get('name', '')
@@ -228,7 +228,7 @@ def _frames(reader: _Reader, joint: ET.Element, where: str) -> dict[str, OffsetF
 
 
 def _frame(
-    reader: _Reader, joint: ET.Element, socket: str, frames: dict[str, OffsetFrame], where: str
+    reader: XmlReader, joint: ET.Element, socket: str, frames: dict[str, OffsetFrame], where: str
 ) -> OffsetFrame:
     path = reader.text(joint, socket, where)
     name = path.rstrip('/').rsplit('/', 1)[-1]
@@ -239,7 +239,7 @@ def _frame(
     )
 
 
-def _coordinates(reader: _Reader, joint: ET.Element, where: str) -> tuple[Coordinate, ...]:
+def _coordinates(reader: XmlReader, joint: ET.Element, where: str) -> tuple[Coordinate, ...]:
     coordinates = []
     for element in joint.findall('coordinates/Coordinate'):
         name = element.get('name', '')
@@ -258,7 +258,7 @@ def _coordinates(reader: _Reader, joint: ET.Element, where: str) -> tuple[Coordi
 
 
 def _custom_axes(
-    reader: _Reader, joint: ET.Element, names: set[str], where: str
+    reader: XmlReader, joint: ET.Element, names: set[str], where: str
 ) -> tuple[TransformAxis, ...]:
     axes = []
     for element in joint.findall('SpatialTransform/TransformAxis'):
@@ -290,7 +290,7 @@ def _custom_axes(
     return tuple(axes)
 
 
-def _joint(reader: _Reader, element: ET.Element) -> Joint:
+def _joint(reader: XmlReader, element: ET.Element) -> Joint:
     kind, name = element.tag, element.get('name', '')
     where = f'{kind} "{name}"'
     frames = _frames(reader, element, where)
@@ -385,7 +385,7 @@ def read_osim(path: Path | str) -> OsimModel:
 
     """
     path = Path(path)
-    reader = _Reader(path)
+    reader = XmlReader(path)
     root = parse_xml(path)
     model = root.find('Model')
     if model is None:

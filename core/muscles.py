@@ -1,0 +1,258 @@
+"""Musculotendon paths of an OpenSim model: lengths and moment arms, vectorised over muscles.
+
+A path is its points in order: fixed points on a body, conditional points
+(active while a coordinate is within a range) and moving points (whose
+location on the body is a function of a coordinate). The length is the sum of
+the straight segments between the active points (gait2392 has no wrapping; a
+path with wrap objects loads, with a warning naming the muscle, and is taken
+straight). The moment arm about coordinate j is r_j = -dL/dq_j, computed from
+Pinocchio's joint Jacobians and, for moving points, the derivative of their
+location (not by finite differences):
+dL/dq = sum_k u_k . (dp_{k+1}/dq - dp_k/dq), u_k the unit vector of segment k.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from kinestream.core.errors import ModelError
+from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
+from kinestream.core.model.osim import XmlReader, parse_xml
+
+if TYPE_CHECKING:
+    import xml.etree.ElementTree as ET
+    from collections.abc import Sequence
+    from pathlib import Path
+
+    import numpy.typing as npt
+
+    from kinestream.core.model.functions import Function
+    from kinestream.core.model.multibody import Multibody
+
+    FloatArray = npt.NDArray[np.float64]
+
+LOG = logging.getLogger(__name__)
+MUSCLE_TYPES = (
+    'Thelen2003Muscle',
+    'Millard2012EquilibriumMuscle',
+    'DeGrooteFregly2016Muscle',
+    'Schutte1993Muscle_Deprecated',
+)
+
+
+@dataclass(frozen=True, slots=True)
+class PathPoint:
+    """A point of a path on ``body``.
+
+    Attributes:
+        location: (3,) in the body frame, m (for a moving point: unused).
+        condition: (coordinate, low, high): active only while low <= q <= high.
+        moving: (coordinate, function) per axis x, y, z: the location is f(q).
+
+    """
+
+    body: str
+    location: FloatArray
+    condition: tuple[str, float, float] | None = None
+    moving: tuple[tuple[str, Function], ...] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Muscle:
+    """A muscle: its path and Hill-model parameters (N, m, rad)."""
+
+    name: str
+    points: tuple[PathPoint, ...]
+    max_isometric_force: float
+    optimal_fiber_length: float
+    tendon_slack_length: float
+    pennation_angle: float
+
+
+def _coordinate(path: str) -> str:
+    return path.rstrip('/').rsplit('/', 1)[-1]
+
+
+def _point(reader: XmlReader, element: ET.Element, where: str) -> PathPoint:
+    body = _coordinate(reader.text(element, 'socket_parent_frame', where))
+    if element.tag == 'MovingPathPoint':
+        axes = []
+        for axis in 'xyz':
+            holder = element.find(f'{axis}_location')
+            if holder is None or len(holder) != 1:
+                reader.fail(where, f'MovingPathPoint without a {axis}_location function')
+            coordinate = _coordinate(reader.text(element, f'socket_{axis}_coordinate', where, ''))
+            axes.append((coordinate, reader.function(holder[0], where)))
+        return PathPoint(body=body, location=np.zeros(3), moving=tuple(axes))
+    location = reader.numbers(element, 'location', where, 3)
+    if element.tag == 'ConditionalPathPoint':
+        low, high = reader.numbers(element, 'range', where, 2)
+        coordinate = _coordinate(reader.text(element, 'socket_coordinate', where))
+        return PathPoint(
+            body=body, location=location, condition=(coordinate, float(low), float(high))
+        )
+    if element.tag != 'PathPoint':
+        reader.fail(where, f'unsupported path point type {element.tag}')
+    return PathPoint(body=body, location=location)
+
+
+def read_muscles(path: Path) -> tuple[Muscle, ...]:
+    """The muscles of an OpenSim model file, with their paths.
+
+    Raises:
+        ModelError: a malformed muscle or path point, naming it.
+
+    """
+    reader = XmlReader(path)
+    root = parse_xml(path)
+    muscles = []
+    for kind in MUSCLE_TYPES:
+        for element in root.iterfind(f'.//ForceSet/objects/{kind}'):
+            name = element.get('name', '')
+            where = f'{kind} "{name}"'
+            points = tuple(
+                _point(reader, p, f'{where} / {p.tag} "{p.get("name", "")}"')
+                for p in element.findall('GeometryPath/PathPointSet/objects/*')
+            )
+            if len(points) < 2:  # noqa: PLR2004
+                reader.fail(where, 'a path needs at least two points')
+            if element.findall('GeometryPath/PathWrapSet/objects/*'):
+                LOG.warning(
+                    '%s: %s: wrapping is not modelled; its path is taken straight', path, name
+                )
+            muscles.append(
+                Muscle(
+                    name=name,
+                    points=points,
+                    max_isometric_force=float(reader.text(element, 'max_isometric_force', where)),
+                    optimal_fiber_length=float(reader.text(element, 'optimal_fiber_length', where)),
+                    tendon_slack_length=float(reader.text(element, 'tendon_slack_length', where)),
+                    pennation_angle=float(
+                        reader.text(element, 'pennation_angle_at_optimal', where, '0')
+                    ),
+                )
+            )
+    return tuple(muscles)
+
+
+class MusclePaths:
+    """Lengths and moment arms of muscles on a model, frame by frame.
+
+    Args:
+        multibody: the model.
+        muscles: its muscles.
+
+    Raises:
+        ModelError: a path point on an unknown body, or a coordinate the model lacks.
+
+    """
+
+    def __init__(self, multibody: Multibody, muscles: Sequence[Muscle]) -> None:
+        self.multibody = multibody
+        self.muscles = tuple(muscles)
+        self.names = tuple(m.name for m in muscles)
+        index = {c: i for i, c in enumerate(multibody.coordinates)}
+        points = [p for m in muscles for p in m.points]
+        for muscle in muscles:
+            for point in muscle.points:
+                if point.body not in multibody.body_frames:
+                    msg = f'muscle {muscle.name}: path point on unknown body {point.body!r}'
+                    raise ModelError(msg)
+                for coordinate in [point.condition[0]] if point.condition else []:
+                    if coordinate not in index:
+                        msg = (
+                            f'muscle {muscle.name}: condition on unknown coordinate {coordinate!r}'
+                        )
+                        raise ModelError(msg)
+        self._points = points
+        self._muscle_of = np.repeat(np.arange(len(muscles)), [len(m.points) for m in muscles])
+        self._index = index
+        model = multibody.model
+        self._data = model.createData()
+        frames = [model.frames[multibody.body_frames[p.body]] for p in points]
+        self._joints = sorted({f.parentJoint for f in frames})
+        self._joint_of = np.array(
+            [self._joints.index(f.parentJoint) for f in frames], dtype=np.intp
+        )
+        self._in_joint = [f.placement for f in frames]  # body frame in its joint frame
+        self._fixed = np.stack([p.location for p in points])
+        self._incidence = np.zeros((model.nv, multibody.nq))
+        self._incidence[np.arange(model.nv), multibody.drivers] = 1.0
+
+    def _locations(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
+        locations = self._fixed.copy()
+        derivatives = np.zeros((len(self._points), 3, self.multibody.nq))
+        for k, point in enumerate(self._points):
+            if point.moving is None:
+                continue
+            for axis, (coordinate, function) in enumerate(point.moving):
+                if isinstance(function, Constant) or not coordinate:
+                    locations[k, axis] = function(np.zeros(1))[0]
+                    continue
+                j = self._index[coordinate]
+                value, slope, _ = scalar_value_and_derivatives(function, float(q[j]))
+                locations[k, axis] = value
+                derivatives[k, axis, j] = slope
+        return locations, derivatives
+
+    def active(self, q: FloatArray) -> npt.NDArray[np.bool_]:
+        """(P,) which path points count at coordinates q (n,)."""
+        return np.array(
+            [
+                p.condition is None
+                or p.condition[1] <= q[self._index[p.condition[0]]] <= p.condition[2]
+                for p in self._points
+            ]
+        )
+
+    def frame(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Lengths (M,) m and moment arms (M, n) m (m/m for translations) at coordinates q (n,)."""
+        model, data = self.multibody.model, self._data
+        q_pin, slopes, _ = self.multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
+        coupling = slopes[0][:, None] * self._incidence
+        pin.computeJointJacobians(model, data, q_pin[0])
+        local, dlocal = self._locations(q)
+        # body-frame location -> joint frame -> ground
+        in_joint = np.stack([m.act(p) for m, p in zip(self._in_joint, local, strict=True)])
+        rotation_in_joint = np.stack([m.rotation for m in self._in_joint])
+        rotations = np.stack([data.oMi[j].rotation for j in self._joints])[self._joint_of]
+        origins = np.stack([data.oMi[j].translation for j in self._joints])[self._joint_of]
+        positions = np.einsum('pij,pj->pi', rotations, in_joint) + origins
+        jacobians = np.stack(
+            [pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD) for j in self._joints]
+        )[self._joint_of]
+        linear, angular = jacobians[:, :3], jacobians[:, 3:]
+        px, py, pz = (positions[:, k, None] for k in range(3))
+        ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
+        rigid = linear - np.stack([py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1)
+        # (P, 3, n): rigid motion of the point, plus its own motion on the body (moving points)
+        point_jacobian = rigid @ coupling + np.einsum(
+            'pij,pjk,pkn->pin', rotations, rotation_in_joint, dlocal
+        )
+        # segments: consecutive active points of the same muscle, all muscles at once
+        chosen = np.flatnonzero(self.active(q))
+        owner = self._muscle_of[chosen]
+        same = owner[1:] == owner[:-1]
+        start, end, owner = chosen[:-1][same], chosen[1:][same], owner[:-1][same]
+        segments = positions[end] - positions[start]
+        norms = np.linalg.norm(segments, axis=1)
+        if np.any(norms == 0):
+            names = sorted({self.names[m] for m in owner[norms == 0]})
+            msg = f'muscles {", ".join(names)}: zero-length path segment'
+            raise ModelError(msg)
+        units = segments / norms[:, None]
+        lengths = np.zeros(len(self.muscles))
+        np.add.at(lengths, owner, norms)
+        arms = np.zeros((len(self.muscles), self.multibody.nq))
+        np.add.at(
+            arms,
+            owner,
+            -np.einsum('si,sin->sn', units, point_jacobian[end] - point_jacobian[start]),
+        )
+        return lengths, arms
