@@ -131,12 +131,15 @@ class XmlReader:
         self.path = path
 
     def error(self, where: str, what: str) -> ModelError:
+        """The error to raise about element ``where``."""
         return ModelError(f'{self.path}: {where}: {what}')
 
     def fail(self, where: str, what: str) -> NoReturn:
+        """Raise the error about element ``where``."""
         raise self.error(where, what)
 
     def text(self, element: ET.Element, tag: str, where: str, default: str | None = None) -> str:
+        """The stripped text of child ``tag``, ``default`` when absent (an error without one)."""
         found = element.find(tag)
         if found is None or found.text is None:
             if default is not None:
@@ -147,6 +150,7 @@ class XmlReader:
     def numbers(
         self, element: ET.Element, tag: str, where: str, count: int | None = None
     ) -> FloatArray:
+        """The numbers of child ``tag`` (exactly ``count`` of them when given)."""
         text = self.text(element, tag, where)
         try:
             values = np.array([float(v) for v in text.split()], dtype=np.float64)
@@ -157,6 +161,7 @@ class XmlReader:
         return values
 
     def function(self, element: ET.Element, where: str) -> Function:
+        """The OpenSim function that ``element`` describes."""
         kind = element.tag
         if kind == 'Constant':
             return Constant(float(self.text(element, 'value', where)))
