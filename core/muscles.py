@@ -179,8 +179,17 @@ class MusclePaths:
         self._joint_of = np.array(
             [self._joints.index(f.parentJoint) for f in frames], dtype=np.intp
         )
-        self._in_joint = [f.placement for f in frames]  # body frame in its joint frame
+        # body frame in its joint frame
+        self._rotation_in_joint = np.stack([f.placement.rotation for f in frames])
+        self._translation_in_joint = np.stack([f.placement.translation for f in frames])
         self._fixed = np.stack([p.location for p in points])
+        self._moving = [k for k, p in enumerate(points) if p.moving is not None]
+        conditions = [(k, p.condition) for k, p in enumerate(points) if p.condition is not None]
+        self._conditional = np.array([k for k, _ in conditions], dtype=np.intp)
+        self._condition_coordinate = np.array([index[c[0]] for _, c in conditions], dtype=np.intp)
+        self._condition_range = np.array([c[1:] for _, c in conditions], dtype=np.float64).reshape(
+            -1, 2
+        )
         self._incidence = np.zeros((model.nv, multibody.nq))
         self._incidence[np.arange(model.nv), multibody.drivers] = 1.0
 
@@ -188,10 +197,9 @@ class MusclePaths:
         """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
         locations = self._fixed.copy()
         derivatives = np.zeros((len(self._points), 3, self.multibody.nq))
-        for k, point in enumerate(self._points):
-            if point.moving is None:
-                continue
-            for axis, (coordinate, function) in enumerate(point.moving):
+        for k in self._moving:
+            moving = self._points[k].moving or ()
+            for axis, (coordinate, function) in enumerate(moving):
                 if isinstance(function, Constant) or not coordinate:
                     locations[k, axis] = function(np.zeros(1))[0]
                     continue
@@ -203,13 +211,11 @@ class MusclePaths:
 
     def active(self, q: FloatArray) -> npt.NDArray[np.bool_]:
         """(P,) which path points count at coordinates q (n,)."""
-        return np.array(
-            [
-                p.condition is None
-                or p.condition[1] <= q[self._index[p.condition[0]]] <= p.condition[2]
-                for p in self._points
-            ]
-        )
+        active = np.ones(len(self._points), dtype=bool)
+        value = np.asarray(q, dtype=np.float64)[self._condition_coordinate]
+        low, high = self._condition_range[:, 0], self._condition_range[:, 1]
+        active[self._conditional] = (low <= value) & (value <= high)
+        return active
 
     def frame(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Lengths (M,) m and moment arms (M, n) m (m/m for translations) at coordinates q (n,)."""
@@ -219,8 +225,8 @@ class MusclePaths:
         pin.computeJointJacobians(model, data, q_pin[0])
         local, dlocal = self._locations(q)
         # body-frame location -> joint frame -> ground
-        in_joint = np.stack([m.act(p) for m, p in zip(self._in_joint, local, strict=True)])
-        rotation_in_joint = np.stack([m.rotation for m in self._in_joint])
+        rotation_in_joint = self._rotation_in_joint
+        in_joint = np.einsum('pij,pj->pi', rotation_in_joint, local) + self._translation_in_joint
         rotations = np.stack([data.oMi[j].rotation for j in self._joints])[self._joint_of]
         origins = np.stack([data.oMi[j].translation for j in self._joints])[self._joint_of]
         positions = np.einsum('pij,pj->pi', rotations, in_joint) + origins
@@ -232,8 +238,10 @@ class MusclePaths:
         ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
         rigid = linear - np.stack([py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1)
         # (P, 3, n): rigid motion of the point, plus its own motion on the body (moving points)
-        point_jacobian = rigid @ coupling + np.einsum(
-            'pij,pjk,pkn->pin', rotations, rotation_in_joint, dlocal
+        point_jacobian = rigid @ coupling
+        moving = self._moving
+        point_jacobian[moving] += np.einsum(
+            'pij,pjk,pkn->pin', rotations[moving], rotation_in_joint[moving], dlocal[moving]
         )
         # segments: consecutive active points of the same muscle, all muscles at once
         chosen = np.flatnonzero(self.active(q))
