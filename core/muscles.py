@@ -15,19 +15,20 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
+from kinestream.core.model.custom import MIRROR, REFERENCE_HEIGHT, read_rows
 from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
 from kinestream.core.model.osim import XmlReader, parse_xml
 
 if TYPE_CHECKING:
     import xml.etree.ElementTree as ET
     from collections.abc import Sequence
-    from pathlib import Path
 
     import numpy.typing as npt
 
@@ -264,3 +265,57 @@ class MusclePaths:
             -np.einsum('si,sin->sn', units, point_jacobian[end] - point_jacobian[start]),
         )
         return lengths, arms
+
+
+CUSTOM_SEGMENTS = {'Pelvis': 'PelvisSacrum', 'Thigh': 'Thigh', 'Shank': 'Shank', 'Foot': 'Foot'}
+
+
+def custom_leg_muscles(folder: Path | str, *, height: float) -> tuple[Muscle, ...]:
+    """CusToM's 41 leg muscles per side (leg_muscles.csv, leg_muscle_path_points.csv).
+
+    Points are in their segment's frame (origin at its centre of mass, as the
+    bodies of :func:`~kinestream.core.model.custom.custom_leg_model`), scaled by
+    height / 1.80 m, and mirrored (z negated) for the left side; names end in
+    ``_r`` and ``_l``. No wrapping in this model.
+
+    Raises:
+        ModelError: a missing table, or a point on an unknown segment.
+
+    """
+    folder = Path(folder)
+    k = height / REFERENCE_HEIGHT
+    parameters = {r['muscle']: r for r in read_rows(folder / 'leg_muscles.csv')}
+    paths: dict[str, list[tuple[int, str, FloatArray]]] = {}
+    for row in read_rows(folder / 'leg_muscle_path_points.csv'):
+        if row['segment'] not in CUSTOM_SEGMENTS:
+            where = folder / 'leg_muscle_path_points.csv'
+            msg = f'{where}: {row["muscle"]} on unknown segment {row["segment"]!r}'
+            raise ModelError(msg)
+        point = k * np.array([float(row[a]) for a in 'xyz'])
+        paths.setdefault(row['muscle'], []).append((int(row['order']), row['segment'], point))
+    muscles = []
+    for side, mirror in (('R', np.ones(3)), ('L', MIRROR)):
+        for name, points in paths.items():
+            values = parameters.get(name)
+            if values is None:
+                msg = f'{folder / "leg_muscles.csv"}: no parameters for muscle {name}'
+                raise ModelError(msg)
+
+            def body(segment: str, side: str = side) -> str:
+                mapped = CUSTOM_SEGMENTS[segment]
+                return mapped if mapped == 'PelvisSacrum' else f'{side}{mapped}'
+
+            muscles.append(
+                Muscle(
+                    name=f'{name}_{side.lower()}',
+                    points=tuple(
+                        PathPoint(body(segment), location * mirror)
+                        for _, segment, location in sorted(points, key=lambda p: p[0])
+                    ),
+                    max_isometric_force=float(values['f0_N']),
+                    optimal_fiber_length=float(values['l0_m']),
+                    tendon_slack_length=float(values['ls_m']),
+                    pennation_angle=float(np.deg2rad(float(values['pennation_deg']))),
+                )
+            )
+    return tuple(muscles)

@@ -56,7 +56,8 @@ LENGTHS = {
 }
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
+def read_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of a CSV table as dicts by column name; a missing file is named."""
     try:
         with path.open(newline='', encoding='utf-8') as stream:
             return list(csv.DictReader(stream))
@@ -103,7 +104,7 @@ def _frame(name: str, body: str, translation: FloatArray) -> OffsetFrame:
 def calibration_axes(folder: Path | str) -> dict[str, npt.NDArray[np.bool_]]:
     """The local axes each marker of leg_markers.csv may move along in calibration, (3,) each."""
     axes = {}
-    for row in _rows(Path(folder) / 'leg_markers.csv'):
+    for row in read_rows(Path(folder) / 'leg_markers.csv'):
         text = row['calibrated'].strip().lower()
         inside = text[text.find('(') + 1 : text.find(')')] if '(' in text else ''
         axes[row['c3d_label']] = (
@@ -157,7 +158,7 @@ def _markers(
 ) -> list[Marker]:
     """The markers of leg_markers.csv on their segments, scaled."""
     markers = []
-    for row in _rows(folder / 'leg_markers.csv'):
+    for row in read_rows(folder / 'leg_markers.csv'):
         segment, side = row['segment'], row['side']
         body = segment if segment == 'PelvisSacrum' else f'{side}{segment}'
         if body not in bodies:
@@ -192,10 +193,10 @@ def custom_leg_model(
     def on(segment: str, point: FloatArray) -> FloatArray:
         return point * scale[segment]
 
-    solids = {r['solid']: r for r in _rows(folder / 'leg_osteoarticular.csv')}
+    solids = {r['solid']: r for r in read_rows(folder / 'leg_osteoarticular.csv')}
     nodes = {
         r['node']: k * np.array([float(r[a]) for a in 'xyz'])
-        for r in _rows(folder / 'leg_joint_nodes.csv')
+        for r in read_rows(folder / 'leg_joint_nodes.csv')
     }
     for name in ('PelvisSacrum', 'RThigh', 'RShank', 'RFoot', 'RHip_J1', 'RHip_J2', 'RAnkle_J1'):
         if name not in solids:

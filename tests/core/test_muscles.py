@@ -99,3 +99,48 @@ def test_muscles_zero_length_path_is_refused(data: Path, tmp_path: Path) -> None
     paths = MusclePaths(build_multibody(read_osim(bad)), read_muscles(bad))
     with pytest.raises(ModelError, match=r'vas_int_r.*zero-length'):
         paths.frame(np.zeros(23))
+
+
+def test_muscles_custom_legs(data: Path) -> None:
+    from kinestream.core.model.custom import custom_leg_model  # noqa: PLC0415
+    from kinestream.core.muscles import custom_leg_muscles  # noqa: PLC0415
+
+    folder = data / 'custom'
+    multibody = build_multibody(custom_leg_model(folder, height=1.78, mass=80.0))
+    muscles = custom_leg_muscles(folder, height=1.78)
+    with (folder / 'leg_muscles.csv').open() as stream:
+        table_f0 = sum(float(r['f0_N']) for r in csv.DictReader(stream))
+    assert len(muscles) == 82
+    assert sum(m.max_isometric_force for m in muscles if m.name.endswith('_r')) == pytest.approx(
+        table_f0
+    )
+    paths = MusclePaths(multibody, muscles)
+    q = np.random.default_rng(3).uniform(-0.3, 0.3, multibody.nq)
+    q[:6] = 0.0
+    # mirror the right leg's configuration onto the left: mirrored muscles have equal lengths
+    for joint in (
+        'hip_flexion',
+        'hip_adduction',
+        'hip_rotation',
+        'knee_angle',
+        'ankle_angle',
+        'subtalar_angle',
+    ):
+        q[multibody.coordinates.index(f'{joint}_l')] = q[multibody.coordinates.index(f'{joint}_r')]
+    lengths, arms = paths.frame(q)
+    right = [i for i, n in enumerate(paths.names) if n.endswith('_r')]
+    left = [paths.names.index(paths.names[i][:-2] + '_l') for i in right]
+    np.testing.assert_allclose(lengths[right], lengths[left], rtol=1e-12)
+    knee = multibody.coordinates.index('knee_angle_r')
+    # knee extensors and flexors pull opposite ways
+    assert (
+        arms[paths.names.index('VastusLateralis_r'), knee]
+        * arms[paths.names.index('BicepsFemorisCaputBreve_r'), knee]
+        < 0
+    )
+    h = 1e-6
+    for c in (knee, multibody.coordinates.index('hip_flexion_r')):
+        step = np.zeros(multibody.nq)
+        step[c] = h
+        numeric = -(paths.frame(q + step)[0] - paths.frame(q - step)[0]) / (2 * h)
+        np.testing.assert_allclose(arms[:, c], numeric, atol=1e-7)
