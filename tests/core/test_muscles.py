@@ -144,3 +144,24 @@ def test_muscles_custom_legs(data: Path) -> None:
         step[c] = h
         numeric = -(paths.frame(q + step)[0] - paths.frame(q - step)[0]) / (2 * h)
         np.testing.assert_allclose(arms[:, c], numeric, atol=1e-7)
+
+
+def test_muscles_wrapping_is_warned_by_muscle(data: Path, tmp_path: Path, caplog) -> None:
+    import logging  # noqa: PLC0415
+
+    model = data / 'opensim' / 'gait2392_so' / 'subject01_simbody_adjusted_StaticOp.osim'
+    text = model.read_text()
+    start = text.index('<Thelen2003Muscle name="vas_int_r">')
+    wrap = text.index('<PathWrapSet>', start)
+    objects = text.index('<objects />', wrap)
+    wrapped = tmp_path / 'wrapped.osim'
+    wrapped.write_text(
+        text[:objects]
+        + '<objects><PathWrap name="knee_wrap" /></objects>'
+        + text[objects + len('<objects />') :]
+    )
+    with caplog.at_level(logging.WARNING):
+        muscles = read_muscles(wrapped)
+    assert len(muscles) == 92
+    messages = [r.getMessage() for r in caplog.records]
+    assert sum('vas_int_r' in m and 'wrapping' in m for m in messages) == 1
