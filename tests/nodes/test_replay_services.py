@@ -141,56 +141,23 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
     assert arrivals[-1] - arrivals[0] > 0.9 * 202 / 200
 
 
-def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) -> None:
-    replay = CaptureReplay(
+def short_replay(ros_context, data: Path, **parameters: object) -> CaptureReplay:
+    """A rate-0 replay of a range of ChgtDirection04 that waits for a markers subscriber."""
+    return CaptureReplay(
         context=ros_context,
         parameter_overrides=[
             Parameter('file', value=str(data / 'custom' / 'ChgtDirection04.c3d')),
             Parameter('rate', value=0.0),
-            Parameter('loop', value=True),
-            Parameter('first_frame', value=20),
-            Parameter('last_frame', value=29),
             Parameter('wait_for_subscribers', value=1),
             Parameter('wait_topics', value=['/mocap/markers']),
+            *(Parameter(name, value=value) for name, value in parameters.items()),
         ],
     )
-    node = Node('loop_test', context=ros_context)
-    frames: list[int] = []
-    node.create_subscription(
-        MarkerFrame,
-        '/mocap/markers',
-        lambda m: frames.append(m.frame_index),
-        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
-    )
-    executor = MultiThreadedExecutor(num_threads=2, context=ros_context)
-    executor.add_node(replay)
-    executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
-    try:
-        wait_for(lambda: len(frames) >= 35, TIMEOUT, '3.5 loops of 10 frames')
-    finally:
-        executor.shutdown()
-        replay.destroy_node()
-        node.destroy_node()
-    assert frames[:35] == [*range(20, 30)] * 3 + [*range(20, 25)]
 
 
-def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
-    ros_context, data: Path
-) -> None:
-    replay = CaptureReplay(
-        context=ros_context,
-        parameter_overrides=[
-            Parameter('file', value=str(data / 'custom' / 'ChgtDirection04.c3d')),
-            Parameter('rate', value=0.0),
-            Parameter('repeat', value=3),
-            Parameter('first_frame', value=20),
-            Parameter('last_frame', value=24),
-            Parameter('wait_for_subscribers', value=1),
-            Parameter('wait_topics', value=['/mocap/markers']),
-        ],
-    )
-    node = Node('repeat_test', context=ros_context)
+def frame_listener(ros_context, name: str) -> tuple[Node, list[int], list[ReplayStatus]]:
+    """A node collecting the frame indices of /mocap/markers and the replay statuses."""
+    node = Node(name, context=ros_context)
     frames: list[int] = []
     statuses: list[ReplayStatus] = []
     node.create_subscription(
@@ -200,6 +167,27 @@ def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
         QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
     )
     node.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
+    return node, frames, statuses
+
+
+def test_replay_loop_starts_again_at_the_first_frame(ros_context, data: Path) -> None:
+    replay = short_replay(ros_context, data, loop=True, first_frame=20, last_frame=29)
+    node, frames, _ = frame_listener(ros_context, 'loop_test')
+    spinner = Spinner(ros_context, [replay, node])
+    try:
+        wait_for(lambda: len(frames) >= 35, TIMEOUT, '3.5 loops of 10 frames')
+    finally:
+        spinner.stop()
+        replay.destroy_node()
+        node.destroy_node()
+    assert frames[:35] == [*range(20, 30)] * 3 + [*range(20, 25)]
+
+
+def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
+    ros_context, data: Path
+) -> None:
+    replay = short_replay(ros_context, data, repeat=3, first_frame=20, last_frame=24)
+    node, frames, statuses = frame_listener(ros_context, 'repeat_test')
     spinner = Spinner(ros_context, [replay, node])
     try:
         wait_for(
