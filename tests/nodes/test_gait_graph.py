@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 from conftest import Spinner, wait_for
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -185,10 +183,7 @@ def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, da
         torques.append,
         QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
     )
-    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
-    for node in (dynamics, listener):
-        executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = Spinner(ros_context, [dynamics, listener])
     replay = CoordinateReplay(
         context=ros_context,
         parameter_overrides=[
@@ -200,12 +195,12 @@ def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, da
             Parameter('wait_topics', value=['/kinematics/joint_kinematics']),
         ],
     )
-    executor.add_node(replay)
+    spinner.add(replay)
     started = time.monotonic()
     try:
         wait_for(lambda: len(torques) == 20, TIMEOUT, '20 torque frames')
     finally:
-        executor.shutdown()
+        spinner.stop()
         for node in (replay, dynamics, listener):
             node.destroy_node()
     assert time.monotonic() - started >= 0.3  # they waited for the plates first

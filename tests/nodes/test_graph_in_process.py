@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import threading
 from typing import TYPE_CHECKING
 
 import pytest
+from conftest import Spinner
 from expected import check_bag_against_c3d
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
 from kinestream.core.bag.reader import bag_info
@@ -36,17 +35,13 @@ def run_graph(
         parameter_overrides=[Parameter('wait_for_subscribers', value=1)]
         + [Parameter(k, value=v) for k, v in replay.items()],
     )
-    executor = MultiThreadedExecutor(num_threads=2, context=context)
-    executor.add_node(rec)
-    executor.add_node(rep)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(context, [rec, rep])
     try:
         if not rec.done.wait(TIMEOUT):
             pytest.fail(f'recorder did not get every message within {TIMEOUT} s: {rec.counts}')
     finally:
         rec.close()
-        executor.shutdown()
+        spinner.stop()
         rep.destroy_node()
         rec.destroy_node()
     return rec
@@ -61,7 +56,8 @@ def test_graph_in_process_records_every_frame_exactly(
     run_graph(ros_context, bag, {'file': str(c3d), 'rate': 0.0})
     counts = check_bag_against_c3d(bag, c3d)
     info = bag_info(bag)
-    assert counts == info.message_counts
+    # a topic subscribed to just before the end may hold no message (the replay status)
+    assert counts == {topic: n for topic, n in info.message_counts.items() if n}
     assert set(counts) >= {
         '/mocap/markers',
         '/mocap/force_plates',

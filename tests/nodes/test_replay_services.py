@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 from conftest import Spinner, wait_for
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -49,12 +46,9 @@ def graph(ros_context, data: Path):
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
     client.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
-    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
-    executor.add_node(replay)
-    executor.add_node(client)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = Spinner(ros_context, [replay, client])
     yield replay, client, frames, statuses
-    executor.shutdown()
+    spinner.stop()
     replay.destroy_node()
     client.destroy_node()
 
@@ -111,16 +105,7 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
         lambda _: arrivals.append(time.monotonic()),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
-    executor = EventsExecutor(context=ros_context)  # delivers each message as it comes
-    executor.add_node(node)
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
+    spinner = Spinner(ros_context, [node])  # EventsExecutor: each message as it comes
     replay = {
         'file': str(data / 'custom' / 'ChgtDirection04.c3d'),
         'rate': 1.0,
@@ -132,8 +117,7 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
             graph.start('replay', 'replay', replay)
             wait_for(lambda: len(arrivals) == 203, TIMEOUT, 'every frame')
     finally:
-        stop.set()
-        spinner.join()
+        spinner.stop()
         node.destroy_node()
     intervals = np.diff(arrivals)
     # frames arrive one capture period (5 ms at 200 Hz) apart, and the replay is never ahead
