@@ -123,8 +123,6 @@ class InverseKinematics:
         self._placements()
         self.free = ~multibody.locked
         self.default = np.zeros(multibody.nq)
-        self.incidence = np.zeros((self.model.nv, multibody.nq))
-        self.incidence[np.arange(self.model.nv), multibody.drivers] = 1.0
         # coordinates some marker depends on (structurally: at a generic configuration)
         generic = np.random.default_rng(0).uniform(-0.1, 0.1, multibody.nq)
         _, jacobian = self.markers_and_jacobian(generic)
@@ -202,7 +200,7 @@ class InverseKinematics:
     def markers_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Marker positions (M, 3) in ground and their Jacobian (3M, n) with respect to q."""
         q_pin, slopes, _ = self.multibody.terms(q[None, :])
-        coupling = slopes[0][:, None] * self.incidence  # (nv, n)
+        coupling = slopes[0][:, None] * self.multibody.incidence  # (nv, n)
         pin.computeJointJacobians(self.model, self.data, q_pin[0])
         positions = self._positions()
         # joint Jacobians in world axes about the world origin: v_p = v_O + w x p

@@ -191,8 +191,6 @@ class MusclePaths:
         self._condition_range = np.array([c[1:] for _, c in conditions], dtype=np.float64).reshape(
             -1, 2
         )
-        self._incidence = np.zeros((model.nv, multibody.nq))
-        self._incidence[np.arange(model.nv), multibody.drivers] = 1.0
 
     def _locations(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
@@ -222,7 +220,7 @@ class MusclePaths:
         """Lengths (M,) m and moment arms (M, n) m (m/m for translations) at coordinates q (n,)."""
         model, data = self.multibody.model, self._data
         q_pin, slopes, _ = self.multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
-        coupling = slopes[0][:, None] * self._incidence
+        coupling = slopes[0][:, None] * self.multibody.incidence
         pin.computeJointJacobians(model, data, q_pin[0])
         local, dlocal = self._locations(q)
         # body-frame location -> joint frame -> ground

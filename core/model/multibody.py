@@ -58,6 +58,8 @@ class Multibody:
         body_frames: Pinocchio frame id of each body's own frame (origin and axes of the body).
         rotational: (n,) true for a coordinate that drives a rotation (an angle, rad).
         coupled: the Pinocchio dofs that are not simply equal to their coordinate.
+        incidence: (nv, n) 1 where a Pinocchio dof is driven by a coordinate; the
+            coupling Jacobian dq_pin/dq is ``coupling(q)[:, None] * incidence``.
 
     """
 
@@ -70,6 +72,7 @@ class Multibody:
     body_frames: dict[str, int]
     rotational: npt.NDArray[np.bool_]
     coupled: tuple[int, ...]
+    incidence: FloatArray
 
     @property
     def nq(self) -> int:
@@ -119,10 +122,7 @@ class Multibody:
     def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
         """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""
         weighted = np.atleast_2d(tau_pin) * self.coupling(q)
-        # (nv, n) incidence of the dofs on their driving coordinates
-        incidence = np.zeros((len(self.drivers), self.nq))
-        incidence[np.arange(len(self.drivers)), self.drivers] = 1.0
-        return np.asarray(weighted @ incidence, dtype=np.float64)
+        return np.asarray(weighted @ self.incidence, dtype=np.float64)
 
 
 def _se3(rotation: FloatArray, translation: FloatArray) -> pin.SE3:
@@ -206,14 +206,18 @@ def build_multibody(osim: OsimModel) -> Multibody:
         msg = f'{osim.source}: internal error: Pinocchio model with nq {model.nq} != nv {model.nv}'
         raise ModelError(msg)
     coordinates = osim.coordinates
+    drivers = np.array(builder.drivers, dtype=np.intp)
+    incidence = np.zeros((len(drivers), len(coordinates)))
+    incidence[np.arange(len(drivers)), drivers] = 1.0
     return Multibody(
         model=model,
         coordinates=tuple(c.name for c in coordinates),
         ranges=np.array([c.range for c in coordinates], dtype=np.float64).reshape(-1, 2),
         locked=np.array([c.locked for c in coordinates], dtype=bool),
-        drivers=np.array(builder.drivers, dtype=np.intp),
+        drivers=drivers,
         functions=tuple(builder.functions),
         body_frames=builder.body_frames,
         rotational=np.isin(np.arange(len(coordinates)), builder.rotation_drivers),
         coupled=tuple(k for k, f in enumerate(builder.functions) if f != Linear(1.0, 0.0)),
+        incidence=incidence,
     )
