@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
+from kinestream.core.model.multibody import point_jacobians, points_in_ground
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -190,12 +191,7 @@ class InverseKinematics:
         return self._positions()
 
     def _positions(self) -> FloatArray:
-        # oMi of each marker's joint applied to its placement in it
-        rotations = np.stack([self.data.oMi[j].rotation for j in self.joints])
-        origins = np.stack([self.data.oMi[j].translation for j in self.joints])
-        return np.asarray(
-            np.einsum('mij,mj->mi', rotations[self.joint_of], self.offsets) + origins[self.joint_of]
-        )
+        return points_in_ground(self.data, self.joints, self.joint_of, self.offsets)[1]
 
     def markers_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Marker positions (M, 3) in ground and their Jacobian (3M, n) with respect to q."""
@@ -203,20 +199,7 @@ class InverseKinematics:
         coupling = slopes[0][:, None] * self.multibody.incidence  # (nv, n)
         pin.computeJointJacobians(self.model, self.data, q_pin[0])
         positions = self._positions()
-        # joint Jacobians in world axes about the world origin: v_p = v_O + w x p
-        joint_jacobians = np.stack(
-            [
-                pin.getJointJacobian(self.model, self.data, j, pin.ReferenceFrame.WORLD)
-                for j in self.joints
-            ]
-        )[self.joint_of]
-        linear, angular = joint_jacobians[:, :3], joint_jacobians[:, 3:]
-        # linear - p x angular, written out (np.cross is slow on small arrays)
-        px, py, pz = (positions[:, k, None] for k in range(3))
-        ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
-        jacobian = linear - np.stack(
-            [py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1
-        )
+        jacobian = point_jacobians(self.model, self.data, self.joints, self.joint_of, positions)
         return positions, jacobian.reshape(-1, self.model.nv) @ coupling
 
     def solve_frame(self, targets: FloatArray, q: FloatArray) -> tuple[FloatArray, int, bool]:

@@ -24,6 +24,7 @@ import pinocchio as pin
 from kinestream.core.errors import ModelError
 from kinestream.core.model.custom import MIRROR, REFERENCE_HEIGHT, read_rows
 from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
+from kinestream.core.model.multibody import point_jacobians, points_in_ground
 from kinestream.core.model.osim import XmlReader, parse_xml
 
 if TYPE_CHECKING:
@@ -226,16 +227,8 @@ class MusclePaths:
         # body-frame location -> joint frame -> ground
         rotation_in_joint = self._rotation_in_joint
         in_joint = np.einsum('pij,pj->pi', rotation_in_joint, local) + self._translation_in_joint
-        rotations = np.stack([data.oMi[j].rotation for j in self._joints])[self._joint_of]
-        origins = np.stack([data.oMi[j].translation for j in self._joints])[self._joint_of]
-        positions = np.einsum('pij,pj->pi', rotations, in_joint) + origins
-        jacobians = np.stack(
-            [pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD) for j in self._joints]
-        )[self._joint_of]
-        linear, angular = jacobians[:, :3], jacobians[:, 3:]
-        px, py, pz = (positions[:, k, None] for k in range(3))
-        ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
-        rigid = linear - np.stack([py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1)
+        rotations, positions = points_in_ground(data, self._joints, self._joint_of, in_joint)
+        rigid = point_jacobians(model, data, self._joints, self._joint_of, positions)
         # (P, 3, n): rigid motion of the point, plus its own motion on the body (moving points)
         point_jacobian = rigid @ coupling
         moving = self._moving

@@ -125,6 +125,50 @@ class Multibody:
         return np.asarray(weighted @ self.incidence, dtype=np.float64)
 
 
+def points_in_ground(
+    data: pin.Data, joints: Sequence[int], joint_of: IntArray, in_joint: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Ground frame of points fixed in joint frames, after forward kinematics.
+
+    Args:
+        data: Pinocchio data with ``oMi`` up to date.
+        joints: the distinct joints the points are on.
+        joint_of: (P,) index into ``joints`` of each point's joint.
+        in_joint: (P, 3) each point in its joint's frame, m.
+
+    Returns:
+        (P, 3, 3) rotation of each point's joint frame, and (P, 3) positions, m.
+
+    """
+    rotations = np.stack([data.oMi[j].rotation for j in joints])[joint_of]
+    origins = np.stack([data.oMi[j].translation for j in joints])[joint_of]
+    return rotations, np.einsum('pij,pj->pi', rotations, in_joint) + origins
+
+
+def point_jacobians(
+    model: pin.Model,
+    data: pin.Data,
+    joints: Sequence[int],
+    joint_of: IntArray,
+    positions: FloatArray,
+) -> FloatArray:
+    """(P, 3, nv) Jacobians of ground-frame point positions (P, 3) fixed on their joints.
+
+    Needs ``computeJointJacobians``: each joint's Jacobian in ground axes about the
+    ground origin gives the velocity of a point p on it as v_O + w x p.
+    """
+    jacobians = np.stack(
+        [pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD) for j in joints]
+    )[joint_of]
+    linear, angular = jacobians[:, :3], jacobians[:, 3:]
+    # linear - p x angular, written out (np.cross is slow on small arrays)
+    px, py, pz = (positions[:, k, None] for k in range(3))
+    ax, ay, az = angular[:, 0], angular[:, 1], angular[:, 2]
+    return np.asarray(
+        linear - np.stack([py * az - pz * ay, pz * ax - px * az, px * ay - py * ax], axis=1)
+    )
+
+
 def _se3(rotation: FloatArray, translation: FloatArray) -> pin.SE3:
     return pin.SE3(
         np.asarray(rotation, dtype=np.float64), np.asarray(translation, dtype=np.float64)
