@@ -97,6 +97,39 @@ def _axis(
     return TransformAxis(kind, axis, coordinate, function)
 
 
+def _rotary(
+    name: str,
+    parent: OffsetFrame,
+    child: OffsetFrame,
+    rotations: list[tuple[FloatArray, str | float, tuple[float, float] | None]],
+) -> Joint:
+    """A joint of up to three rotations and no translation.
+
+    Each rotation is (axis, coordinate, its range) or (axis, fixed angle, None), in order.
+    """
+    axes = [
+        _axis(ROTATION, axis, None, float(driver))
+        if limit is None
+        else _axis(ROTATION, axis, str(driver))
+        for axis, driver, limit in rotations
+    ]
+    axes += [_axis(ROTATION, a, None) for a in (X, Y, Z)[: 3 - len(axes)]]
+    axes += [_axis(TRANSLATION, a, None) for a in (X, Y, Z)]
+    coordinates = tuple(
+        Coordinate(str(driver), 0.0, limit, locked=False, clamped=False)
+        for _, driver, limit in rotations
+        if limit is not None
+    )
+    return Joint(
+        name=name,
+        kind='CustomJoint',
+        parent=parent,
+        child=child,
+        coordinates=coordinates,
+        axes=tuple(axes),
+    )
+
+
 def _frame(name: str, body: str, translation: FloatArray) -> OffsetFrame:
     return OffsetFrame(name=name, body=body, translation=translation, rotation=np.eye(3))
 
@@ -240,87 +273,40 @@ def custom_leg_model(
         s = side.lower()
         # axial vectors under the mirror diag(1, 1, -1): x and y change sign, z stays
         ax, ay, az = -X if side == 'L' else X, -Y if side == 'L' else Y, Z
-        hip_node = on('PelvisSacrum', nodes['Pelvis_HipJointRightNode'] * mirror)
         thigh, shank, foot = f'{side}Thigh', f'{side}Shank', f'{side}Foot'
-        joints.append(
-            Joint(
-                name=f'hip_{s}',
-                kind='CustomJoint',
-                parent=_frame(f'pelvis_hip_{s}', 'PelvisSacrum', hip_node),
-                child=_frame(
-                    f'thigh_hip_{s}', thigh, on(thigh, nodes['Thigh_HipJointNode'] * mirror)
-                ),
-                coordinates=tuple(
-                    Coordinate(f'{n}_{s}', 0.0, limits(solid), locked=False, clamped=False)
-                    for n, solid in (
-                        ('hip_flexion', 'RHip_J1'),
-                        ('hip_adduction', 'RHip_J2'),
-                        ('hip_rotation', 'RThigh'),
-                    )
-                ),
-                axes=(
-                    _axis(ROTATION, az, f'hip_flexion_{s}'),
-                    _axis(ROTATION, ax, f'hip_adduction_{s}'),
-                    _axis(ROTATION, ay, f'hip_rotation_{s}'),
-                    _axis(TRANSLATION, X, None),
-                    _axis(TRANSLATION, Y, None),
-                    _axis(TRANSLATION, Z, None),
-                ),
-            )
-        )
-        joints.append(
-            Joint(
-                name=f'knee_{s}',
-                kind='CustomJoint',
-                parent=_frame(
-                    f'thigh_knee_{s}', thigh, on(thigh, nodes['Thigh_KneeJointNode'] * mirror)
-                ),
-                child=_frame(
-                    f'shank_knee_{s}', shank, on(shank, nodes['Shank_KneeJointNode'] * mirror)
-                ),
-                coordinates=(
-                    Coordinate(
-                        f'knee_angle_{s}', 0.0, limits('RShank'), locked=False, clamped=False
-                    ),
-                ),
-                axes=(
-                    _axis(ROTATION, az, f'knee_angle_{s}'),
-                    _axis(ROTATION, X, None),
-                    _axis(ROTATION, Y, None),
-                    _axis(TRANSLATION, X, None),
-                    _axis(TRANSLATION, Y, None),
-                    _axis(TRANSLATION, Z, None),
-                ),
-            )
-        )
-        joints.append(
-            Joint(
-                name=f'ankle_{s}',
-                kind='CustomJoint',
-                parent=_frame(
-                    f'shank_ankle_{s}', shank, on(shank, nodes['Shank_AnkleJointNode'] * mirror)
-                ),
-                child=_frame(
-                    f'foot_ankle_{s}', foot, on(foot, nodes['Foot_AnkleJointNode'] * mirror)
-                ),
-                coordinates=(
-                    Coordinate(
-                        f'ankle_angle_{s}', 0.0, limits('RAnkle_J1'), locked=False, clamped=False
-                    ),
-                    Coordinate(
-                        f'subtalar_angle_{s}', 0.0, limits('RFoot'), locked=False, clamped=False
-                    ),
-                ),
-                axes=(
-                    _axis(ROTATION, az, f'ankle_angle_{s}'),
-                    _axis(ROTATION, Z, None, np.pi / 2),
-                    _axis(ROTATION, ax, f'subtalar_angle_{s}'),
-                    _axis(TRANSLATION, X, None),
-                    _axis(TRANSLATION, Y, None),
-                    _axis(TRANSLATION, Z, None),
-                ),
-            )
-        )
+
+        def frame(name: str, body: str, node: str, mirror: FloatArray = mirror) -> OffsetFrame:
+            return _frame(name, body, on(body, nodes[node] * mirror))
+
+        joints += [
+            _rotary(
+                f'hip_{s}',
+                frame(f'pelvis_hip_{s}', 'PelvisSacrum', 'Pelvis_HipJointRightNode'),
+                frame(f'thigh_hip_{s}', thigh, 'Thigh_HipJointNode'),
+                [
+                    (az, f'hip_flexion_{s}', limits('RHip_J1')),
+                    (ax, f'hip_adduction_{s}', limits('RHip_J2')),
+                    (ay, f'hip_rotation_{s}', limits('RThigh')),
+                ],
+            ),
+            _rotary(
+                f'knee_{s}',
+                frame(f'thigh_knee_{s}', thigh, 'Thigh_KneeJointNode'),
+                frame(f'shank_knee_{s}', shank, 'Shank_KneeJointNode'),
+                [(az, f'knee_angle_{s}', limits('RShank'))],
+            ),
+            _rotary(
+                f'ankle_{s}',
+                frame(f'shank_ankle_{s}', shank, 'Shank_AnkleJointNode'),
+                frame(f'foot_ankle_{s}', foot, 'Foot_AnkleJointNode'),
+                # ankle flexion, CusToM's fixed quarter turn about z, then subtalar
+                [
+                    (az, f'ankle_angle_{s}', limits('RAnkle_J1')),
+                    (Z, np.pi / 2, None),
+                    (ax, f'subtalar_angle_{s}', limits('RFoot')),
+                ],
+            ),
+        ]
     markers = _markers(folder, bodies, k, scale)
     return OsimModel(
         source=folder / 'leg_osteoarticular.csv',
