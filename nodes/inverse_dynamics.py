@@ -57,6 +57,7 @@ OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 PLATE_HISTORY = 2.0  # s of plate samples kept
+NEAR = 0.05  # s: plate frames this close to a kinematic frame are merged to interpolate at it
 AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
 
 
@@ -194,7 +195,8 @@ class InverseDynamicsNode(Node):
         if with_plates and self._use_plates:
             merged = []
             for name, history in self._plates.items():
-                parts = [p for p in history if p.times.size]
+                # the plate frames around t: enough to interpolate at t, not the whole history
+                parts = [p for p in history if p.times[-1] >= t - NEAR and p.times[0] <= t + NEAR]
                 if parts:
                     merged.append(
                         PlateSamples(
