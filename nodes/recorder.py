@@ -115,6 +115,7 @@ class Recorder(Node):
                 int(fewer or 0),
             )
         self.done = threading.Event()
+        self._status_topic = self.resolve_topic_name(status_topic) if status_topic else ''
         if status_topic:
             self.create_subscription(ReplayStatus, status_topic, self._on_status, STATUS_QOS)
         self.create_timer(flush_period, self.flush)
@@ -215,6 +216,8 @@ class Recorder(Node):
             for derived, (source, fewer) in self._derived.items():
                 if source in self._target:
                     self._target[derived] = max(0, self._target[source] - fewer)
+            # the status topic itself, when recorded, holds at least this FINISHED message
+            self._target[self._status_topic] = 1
             self._check_finished()
 
     def _check_finished(self) -> None:

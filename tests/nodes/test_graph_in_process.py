@@ -56,8 +56,7 @@ def test_graph_in_process_records_every_frame_exactly(
     run_graph(ros_context, bag, {'file': str(c3d), 'rate': 0.0})
     counts = check_bag_against_c3d(bag, c3d)
     info = bag_info(bag)
-    # a topic subscribed to just before the end may hold no message (the replay status)
-    assert counts == {topic: n for topic, n in info.message_counts.items() if n}
+    assert counts == info.message_counts
     assert set(counts) >= {
         '/mocap/markers',
         '/mocap/force_plates',
