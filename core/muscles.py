@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
+from kinestream.core.hill import THELEN, read_thelen_curves
 from kinestream.core.model.custom import MIRROR, REFERENCE_HEIGHT, read_rows
 from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
 from kinestream.core.model.multibody import point_jacobians, points_in_ground
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
 
     import numpy.typing as npt
 
+    from kinestream.core.hill import ThelenCurves
     from kinestream.core.model.functions import Function
     from kinestream.core.model.multibody import Multibody
 
@@ -66,7 +68,16 @@ class PathPoint:
 
 @dataclass(frozen=True, slots=True)
 class Muscle:
-    """A muscle: its path and Hill-model parameters (N, m, rad)."""
+    """A muscle: its path and Hill-model parameters (N, m, rad).
+
+    Attributes:
+        min_control: lowest activation static optimisation may give it (OpenSim's
+            ``min_control``; 0.01 for gait2392's muscles).
+        max_control: highest activation.
+        curves: force-length-velocity curves of its muscle model, None where the
+            source gives none (CusToM's tables).
+
+    """
 
     name: str
     points: tuple[PathPoint, ...]
@@ -74,6 +85,9 @@ class Muscle:
     optimal_fiber_length: float
     tendon_slack_length: float
     pennation_angle: float
+    min_control: float = 0.0
+    max_control: float = 1.0
+    curves: ThelenCurves | None = None
 
 
 def _coordinate(path: str) -> str:
@@ -127,16 +141,26 @@ def read_muscles(path: Path) -> tuple[Muscle, ...]:
                 LOG.warning(
                     '%s: %s: wrapping is not modelled; its path is taken straight', path, name
                 )
+
+            def number(
+                tag: str,
+                default: str | None = None,
+                where: str = where,
+                element: ET.Element = element,
+            ) -> float:
+                return float(reader.text(element, tag, where, default))
+
             muscles.append(
                 Muscle(
                     name=name,
                     points=points,
-                    max_isometric_force=float(reader.text(element, 'max_isometric_force', where)),
-                    optimal_fiber_length=float(reader.text(element, 'optimal_fiber_length', where)),
-                    tendon_slack_length=float(reader.text(element, 'tendon_slack_length', where)),
-                    pennation_angle=float(
-                        reader.text(element, 'pennation_angle_at_optimal', where, '0')
-                    ),
+                    max_isometric_force=number('max_isometric_force'),
+                    optimal_fiber_length=number('optimal_fiber_length'),
+                    tendon_slack_length=number('tendon_slack_length'),
+                    pennation_angle=number('pennation_angle_at_optimal', '0'),
+                    min_control=number('min_control', '0.01' if kind == THELEN else '0'),
+                    max_control=number('max_control', '1'),
+                    curves=read_thelen_curves(element, reader, where) if kind == THELEN else None,
                 )
             )
     return tuple(muscles)
@@ -192,6 +216,30 @@ class MusclePaths:
         self._condition_range = np.array([c[1:] for _, c in conditions], dtype=np.float64).reshape(
             -1, 2
         )
+
+    def structure(self) -> npt.NDArray[np.bool_]:
+        """(M, n) true where a moment arm can be nonzero, from the model's structure.
+
+        A coordinate can move a muscle's path when its joint moves one of the
+        path's bodies relative to another (it supports some of them but not all),
+        or when it moves a point along its body.
+        """
+        multibody = self.multibody
+        model = multibody.model
+        result = np.zeros((len(self.muscles), multibody.nq), dtype=bool)
+        for m, muscle in enumerate(self.muscles):
+            joints = {
+                model.frames[multibody.body_frames[p.body]].parentJoint for p in muscle.points
+            }
+            supports = [set(model.supports[j]) for j in joints]
+            moving = set.union(*supports) - set.intersection(*supports)
+            dofs = [model.joints[j].idx_v for j in moving if j > 0]
+            result[m, multibody.drivers[dofs]] = True
+            for point in muscle.points:
+                for coordinate, _ in point.moving or ():
+                    if coordinate:
+                        result[m, self._index[coordinate]] = True
+        return result
 
     def _locations(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""

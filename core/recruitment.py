@@ -1,0 +1,599 @@
+"""Muscle recruitment by static optimisation, frame by frame.
+
+At each frame the muscle activations a (M,) and actuator controls c (K,) solve
+
+    minimise   J(a, c)
+    subject to R(q)^T (F_opt a) + G(q) c + s+ - s- = tau,
+               a_min <= a <= a_max,  c_min <= c <= c_max,  s+, s- >= 0,
+
+where R (M, n) are the moment arms, F_opt (M,) each muscle's optimal force
+(its maximal isometric force, or with ``physiology`` its rigid-tendon
+force-length-velocity capacity, as OpenSim's static optimisation), G (n, K)
+the actuators' generalized forces at unit control and tau (n,) the joint
+torques. Equations are written for every coordinate that is not locked.
+
+The overflow s+ - s- (n,) is the torque that neither the muscles nor the
+actuators can produce. It is priced by an exact penalty (a large linear cost),
+so it is zero whenever the torque is feasible and otherwise as small as
+possible: a frame beyond the model's capacity is solved, never refused, and
+flagged ``overflow``.
+
+Criteria:
+
+* :class:`Polynomial`: ``J = sum |a_i|^p + sum |c_k|^p`` (OpenSim's
+  ``activation_exponent``; the controls of OpenSim's residual actuators take
+  part with the same exponent). p = 2 is one quadratic programme solved by
+  OSQP, warm-started from the previous frame. Other p >= 1 are solved by
+  sequential quadratic programming: each step minimises the second-order
+  model of J on the (linear) constraints, then a backtracking line search on J
+  along the step keeps every iterate feasible, so J decreases monotonically.
+* :class:`MinMax` (Rasmussen, Damsgaard, Voigt 2001): minimise the largest
+  activation t (with the actuators priced as ``sum |c_k|``): a linear
+  programme, solved by HiGHS (ADMM is slow and inexact on linear
+  programmes); then, with those controls and that largest activation, the
+  activations of least ``sum a^2`` (the min/max solution is not unique below
+  the maximum), a quadratic programme solved by HiGHS's active-set QP solver.
+
+The problem falls apart into independent blocks (connected components of
+the structure of [R^T, G]: gait2392 has the pelvis with its residuals, each
+leg and the lumbar joint), each solved as its own programme: smaller, better
+scaled and warm-started on its own. Min/max is then min/max in every block:
+the largest activation overall is still the least possible.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
+
+import highspy
+import numpy as np
+import osqp
+from scipy import sparse
+from scipy.optimize import linprog
+from scipy.sparse.csgraph import connected_components
+
+from kinestream.core.errors import ModelError
+from kinestream.core.hill import RigidTendon
+from kinestream.core.model.actuators import ActuatorMap
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    import numpy.typing as npt
+
+    from kinestream.core.model.actuators import Actuator
+    from kinestream.core.muscles import MusclePaths
+
+    FloatArray = npt.NDArray[np.float64]
+
+SOLVED = 'solved'
+OVERFLOW = 'overflow'
+INVALID = 'invalid'
+FAILED = 'failed'
+PENALTY = 1e4  # cost of 1 N m (or N) of overflow; above every multiplier of a feasible frame
+OVERFLOW_TOLERANCE = 1e-4  # N m (or N) of overflow that flags a frame
+MAX_STEPS = 50  # SQP steps
+TINY = 1e-6
+ARMIJO = 1e-4
+STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
+MIN_MAX_SLACK = 1e-7  # activation above the least maximum allowed in the second stage
+OSQP_SETTINGS = {
+    'verbose': False,
+    'eps_abs': 1e-5,
+    'eps_rel': 1e-5,
+    'max_iter': 20000,
+    'polishing': True,
+    'warm_starting': True,
+}
+
+
+class Polynomial(NamedTuple):
+    """The criterion ``sum |a|^p`` (p >= 1)."""
+
+    p: float = 2.0
+
+
+class MinMax(NamedTuple):
+    """The min/max criterion: the largest activation is minimal."""
+
+
+QUADRATIC = Polynomial(2.0)
+
+
+Criterion = Polynomial | MinMax
+
+
+@dataclass(frozen=True, slots=True)
+class Solution:
+    """One frame's recruitment.
+
+    Attributes:
+        activations: (M,) muscle activations, in [a_min, a_max].
+        forces: (M,) muscle forces along their tendons, N.
+        optimal_forces: (M,) the muscles' optimal forces at this state, N.
+        controls: (K,) actuator controls.
+        actuator_forces: (K,) actuator forces, N or N m.
+        overflow: (n,) generalized force neither produced, N m or N.
+        status: ``solved``, ``overflow`` (beyond capacity: see ``overflow``),
+            ``invalid`` (a non-finite input; all outputs NaN) or ``failed``.
+        iterations: solver iterations (summed over SQP steps or stages).
+        seconds: time spent on the frame, moment arms included.
+
+    """
+
+    activations: FloatArray
+    forces: FloatArray
+    optimal_forces: FloatArray
+    controls: FloatArray
+    actuator_forces: FloatArray
+    overflow: FloatArray
+    status: str
+    iterations: int
+    seconds: float
+
+
+class _Programme:
+    """One OSQP problem with a fixed sparsity pattern, updated frame by frame.
+
+    Variables z = [x (V), and with ``overflow`` s+ and s- (E each)]; constraint
+    rows = [E equations; bounds of z]. ``pattern`` (E, V) is the structure of
+    the equations' coefficients of x.
+    """
+
+    def __init__(self, pattern: npt.NDArray[np.bool_], *, overflow: bool) -> None:
+        equations, variables = pattern.shape
+        self.equations, self.variables, self.overflow = equations, variables, overflow
+        size = variables + (2 * equations if overflow else 0)
+        columns = [sparse.csc_matrix(pattern.astype(np.float64))]
+        if overflow:
+            eye = sparse.identity(equations, format='csc')
+            columns += [eye, -eye]
+        blocks = [sparse.hstack(columns), sparse.identity(size, format='csc')]
+        constraint = sparse.csc_matrix(sparse.vstack(blocks, format='csc'))
+        constraint.sort_indices()
+        self.size = size
+        self.constraint = constraint
+        # the entries of the constraint's data that hold the equations' coefficients
+        rows = constraint.indices
+        owner = np.repeat(np.arange(size), np.diff(constraint.indptr))
+        chosen = np.flatnonzero((rows < equations) & (owner < variables))
+        self._chosen, self._rows, self._columns = chosen, rows[chosen], owner[chosen]
+        self._solver: osqp.OSQP | None = None
+        self._start: tuple[FloatArray, FloatArray] | None = None
+        self._highs: highspy.Highs | None = None
+
+    def limits(self, target: FloatArray, bounds: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Lower and upper bounds of the constraint rows for equations = ``target``."""
+        slack = 2 * self.equations if self.overflow else 0
+        lower = np.concatenate([target, bounds[:, 0], np.zeros(slack)])
+        upper = np.concatenate([target, bounds[:, 1], np.full(slack, np.inf)])
+        return lower, upper
+
+    def linear(self) -> FloatArray:
+        """The linear cost: the exact penalty on the overflow."""
+        slack = 2 * self.equations if self.overflow else 0
+        return np.concatenate([np.zeros(self.variables), np.full(slack, PENALTY)])
+
+    def overflow_of(self, z: FloatArray) -> FloatArray:
+        """(E,) s+ - s- of a solution (zero without overflow variables)."""
+        if not self.overflow:
+            return np.zeros(self.equations)
+        v, e = self.variables, self.equations
+        return z[v : v + e] - z[v + e : v + 2 * e]
+
+    def solve(
+        self,
+        hessian: FloatArray,
+        linear: FloatArray,
+        coefficients: FloatArray,
+        target: FloatArray,
+        bounds: FloatArray,
+    ) -> tuple[FloatArray, str, int]:
+        """Solve with diagonal ``hessian`` (size,); (z, status, iterations).
+
+        Without overflow variables: OSQP, warm-started from the last solution.
+        With them (a frame found infeasible): HiGHS's active-set QP solver, as
+        ADMM stalls on the exact penalty's large linear costs.
+        """
+        if self.overflow:
+            if self._highs is None:
+                self._highs = _new_highs()
+            eye = np.eye(self.equations)
+            lower, upper = self.limits(target, bounds)
+            size = self.size
+            z, status = _highs_qp(
+                self._highs,
+                hessian=hessian,
+                linear=linear,
+                matrix=np.hstack([coefficients, eye, -eye]),
+                target=target,
+                lower=lower[self.equations : self.equations + size],
+                upper=upper[self.equations : self.equations + size],
+            )
+            return z, status, 0
+        values = self.constraint.data.copy()
+        values[self._chosen] = coefficients[self._rows, self._columns]
+        lower, upper = self.limits(target, bounds)
+        if self._solver is None:
+            self._solver = osqp.OSQP()
+            self._solver.setup(
+                P=sparse.csc_matrix(
+                    (hessian, np.arange(self.size), np.arange(self.size + 1)),
+                    shape=(self.size, self.size),
+                ),
+                q=linear,
+                A=sparse.csc_matrix((values, self.constraint.indices, self.constraint.indptr)),
+                l=lower,
+                u=upper,
+                **OSQP_SETTINGS,
+            )
+        else:
+            self._solver.update(q=linear, l=lower, u=upper, Px=hessian, Ax=values)
+        if self._start is not None:
+            self._solver.warm_start(x=self._start[0], y=self._start[1])
+        result = self._solver.solve(raise_error=False)
+        status = str(result.info.status)
+        if status == SOLVED:
+            self._start = (result.x, result.y)
+        return np.asarray(result.x), status, int(result.info.iter)
+
+
+class _Block:
+    """An independent part of the problem: equations ``rows``, variables ``columns`` of [a, c].
+
+    The first ``muscles`` columns are muscle activations. Each criterion has a
+    programme without overflow variables (ADMM converges several times faster
+    without them) and one with them, made and used only when the first finds
+    the frame infeasible.
+    """
+
+    def __init__(
+        self,
+        pattern: npt.NDArray[np.bool_],
+        rows: npt.NDArray[np.intp],
+        columns: npt.NDArray[np.intp],
+        muscles: int,
+    ) -> None:
+        self.rows, self.columns, self.muscles = rows, columns, muscles
+        self.equations, self.variables = len(rows), len(columns)
+        self._pattern = pattern
+        self._programmes: dict[bool, _Programme] = {}
+        self._highs: highspy.Highs | None = None
+
+    def programme(self, *, overflow: bool) -> _Programme:
+        """The block's programme with or without overflow variables, made on first use."""
+        if overflow not in self._programmes:
+            self._programmes[overflow] = _Programme(self._pattern, overflow=overflow)
+        return self._programmes[overflow]
+
+    def solve(
+        self, criterion: Criterion, coefficients: FloatArray, target: FloatArray, bounds: FloatArray
+    ) -> tuple[FloatArray, FloatArray, str, int]:
+        """Solve the block: x (V,), overflow (E,), status, iterations."""
+        if not self.equations:  # nothing to produce: each variable at its value nearest zero
+            return np.clip(0.0, bounds[:, 0], bounds[:, 1]), np.zeros(0), SOLVED, 0
+        if not self.variables:  # nothing acts on these coordinates: all of it overflows
+            return np.zeros(0), target.copy(), SOLVED, 0
+        if isinstance(criterion, MinMax) and self.muscles:
+            return self._min_max(coefficients, target, bounds)
+        total = 0
+        for overflow in (False, True):
+            programme = self.programme(overflow=overflow)
+            if isinstance(criterion, MinMax) or criterion.p == 2:  # noqa: PLR2004
+                z, status, iterations = self._quadratic(programme, coefficients, target, bounds)
+            else:
+                z, status, iterations = self._sequential(
+                    programme, coefficients, target, bounds, criterion.p
+                )
+            total += iterations
+            if status == SOLVED:
+                break
+        return z[: self.variables], programme.overflow_of(z), status, total
+
+    def _quadratic(
+        self,
+        programme: _Programme,
+        coefficients: FloatArray,
+        target: FloatArray,
+        bounds: FloatArray,
+    ) -> tuple[FloatArray, str, int]:
+        """Minimise sum x^2 (plus the overflow penalty)."""
+        hessian = np.zeros(programme.size)
+        hessian[: self.variables] = 2.0
+        return programme.solve(hessian, programme.linear(), coefficients, target, bounds)
+
+    def _sequential(
+        self,
+        programme: _Programme,
+        coefficients: FloatArray,
+        target: FloatArray,
+        bounds: FloatArray,
+        p: float,
+    ) -> tuple[FloatArray, str, int]:
+        """Minimise sum |x|^p by SQP with an Armijo line search, from the p = 2 solution."""
+        z, status, total = self._quadratic(programme, coefficients, target, bounds)
+        if status != SOLVED:
+            return z, status, total
+        decision = slice(0, self.variables)
+        penalty = programme.linear()
+        for _ in range(MAX_STEPS):
+            magnitude = np.maximum(np.abs(z[decision]), TINY)
+            scale = float(np.sum(magnitude**p))  # J at z: the QP stays well scaled for large p
+
+            def cost(x: FloatArray, scale: float = scale) -> float:
+                return float(np.sum(np.abs(x[decision]) ** p) / scale + penalty @ x)
+
+            gradient = np.zeros_like(z)
+            hessian = np.zeros_like(z)
+            gradient[decision] = p * magnitude ** (p - 1) * np.sign(z[decision]) / scale
+            hessian[decision] = p * (p - 1) * magnitude ** (p - 2) / scale
+            candidate, status, iterations = programme.solve(
+                hessian, gradient - hessian * z + penalty, coefficients, target, bounds
+            )
+            total += iterations
+            if status != SOLVED:
+                return z, status, total
+            direction = candidate - z
+            now, slope = cost(z), float((gradient + penalty) @ direction)
+            step = 1.0
+            while step > TINY and cost(z + step * direction) > now + ARMIJO * step * slope:
+                step *= 0.5
+            z = z + step * direction
+            if np.abs(step * direction[decision]).max() < STEP_TOLERANCE:
+                break
+        return z, SOLVED, total
+
+    def _min_max(
+        self, coefficients: FloatArray, target: FloatArray, bounds: FloatArray
+    ) -> tuple[FloatArray, FloatArray, str, int]:
+        """Least largest activation t (plus sum |c|), by HiGHS; then least sum a^2 below t."""
+        m, e = self.muscles, self.equations
+        k = self.variables - m
+        # LP variables: [a (m), c+ (k), c- (k), s+ (e), s- (e), t]
+        eye_e = np.eye(e)
+        cost = np.concatenate([np.zeros(m), np.ones(2 * k), np.full(2 * e, PENALTY), [1.0]])
+        equality = np.hstack(
+            [
+                coefficients[:, :m],
+                coefficients[:, m:],
+                -coefficients[:, m:],
+                eye_e,
+                -eye_e,
+                np.zeros((e, 1)),
+            ]
+        )
+        # a_i - t <= 0, and the controls' own bounds on c+ - c-
+        below = np.hstack([np.eye(m), np.zeros((m, 2 * k + 2 * e)), -np.ones((m, 1))])
+        control = np.hstack([np.zeros((k, m)), np.eye(k), -np.eye(k), np.zeros((k, 2 * e + 1))])
+        result = linprog(
+            cost,
+            A_ub=np.vstack([below, control, -control]),
+            b_ub=np.concatenate([np.zeros(m), bounds[m:, 1], -bounds[m:, 0]]),
+            A_eq=equality,
+            b_eq=target,
+            bounds=[*map(tuple, bounds[:m]), *[(0.0, None)] * (2 * k + 2 * e + 1)],
+            method='highs',
+        )
+        if result.status != 0:
+            return np.full(self.variables, np.nan), np.full(e, np.nan), FAILED, int(result.nit)
+        x = result.x
+        largest = x[-1]
+        controls = x[m : m + k] - x[m + k : m + 2 * k]
+        overflow = x[m + 2 * k : m + 2 * k + e] - x[m + 2 * k + e : m + 2 * k + 2 * e]
+        # among the activations with that largest one, the least sum a^2 (controls kept)
+        upper = np.minimum(bounds[:m, 1], largest + MIN_MAX_SLACK)
+        if self._highs is None:
+            self._highs = _new_highs()
+        activations, status = _highs_qp(
+            self._highs,
+            hessian=np.full(m, 2.0),
+            linear=np.zeros(m),
+            matrix=coefficients[:, :m],
+            target=target - overflow - coefficients[:, m:] @ controls,
+            lower=np.minimum(bounds[:m, 0], upper),
+            upper=upper,
+        )
+        x = np.concatenate([activations, controls])
+        return x, overflow, status, int(result.nit)
+
+
+def _new_highs() -> highspy.Highs:
+    """A silent HiGHS instance (HiGHS prints its banner once per process)."""
+    highs = highspy.Highs()  # type: ignore[no-untyped-call]
+    highs.silent()
+    return highs
+
+
+def _highs_qp(
+    highs: highspy.Highs,
+    *,
+    hessian: FloatArray,
+    linear: FloatArray,
+    matrix: FloatArray,
+    target: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> tuple[FloatArray, str]:
+    """Minimise x.H.x / 2 + linear.x subject to matrix x = target, lower <= x <= upper, H diagonal.
+
+    HiGHS's active-set QP solver: exact where ADMM (OSQP) stalls, as on the
+    min/max's second stage (many activations on their common upper bound, a
+    feasible set that is nearly a point) or under the exact penalty's large costs.
+    """
+    rows, columns = matrix.shape
+    model = highspy.HighsModel()
+    lp = model.lp_
+    lp.num_col_, lp.num_row_ = columns, rows
+    lp.col_cost_ = np.asarray(linear, dtype=np.float64)
+    lp.col_lower_, lp.col_upper_ = lower, upper
+    lp.row_lower_ = lp.row_upper_ = target
+    compressed = sparse.csc_matrix(matrix)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = compressed.indptr
+    lp.a_matrix_.index_ = compressed.indices
+    lp.a_matrix_.value_ = compressed.data
+    curved = np.flatnonzero(hessian)
+    if len(curved):
+        quadratic = model.hessian_
+        quadratic.dim_ = columns
+        quadratic.format_ = highspy.HessianFormat.kTriangular
+        quadratic.start_ = np.searchsorted(curved, np.arange(columns + 1))
+        quadratic.index_ = curved
+        quadratic.value_ = hessian[curved]
+    highs.passModel(model)
+    highs.run()
+    if highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return np.full(columns, np.nan), FAILED
+    return np.asarray(highs.getSolution().col_value), SOLVED
+
+
+class StaticOptimization:
+    """Static optimisation of a model's muscles and actuators, one frame at a time.
+
+    Args:
+        paths: the muscles on their model.
+        actuators: residual and reserve actuators (see :func:`read_actuators`).
+        criterion: :class:`Polynomial` or :class:`MinMax`.
+        physiology: scale the maximal isometric forces by the rigid-tendon
+            force-length-velocity curves (OpenSim's ``use_muscle_physiology``).
+
+    Raises:
+        ModelError: an exponent below 1, or physiology for muscles without curves.
+
+    """
+
+    def __init__(
+        self,
+        paths: MusclePaths,
+        actuators: Sequence[Actuator] = (),
+        *,
+        criterion: Criterion = QUADRATIC,
+        physiology: bool = True,
+    ) -> None:
+        if isinstance(criterion, Polynomial) and not criterion.p >= 1:
+            msg = f'polynomial criterion: the exponent must be at least 1, not {criterion.p}'
+            raise ModelError(msg)
+        multibody = paths.multibody
+        self.paths = paths
+        self.criterion = criterion
+        self.actuators = ActuatorMap(multibody, actuators)
+        self.tendons = RigidTendon(paths.muscles) if physiology else None
+        self.max_force = np.array([m.max_isometric_force for m in paths.muscles])
+        self.rows = np.flatnonzero(~multibody.locked)
+        self.muscles, self.controls = len(paths.muscles), len(actuators)
+        # bounds of [a, c]
+        self.bounds = np.concatenate(
+            [
+                np.array([(m.min_control, m.max_control) for m in paths.muscles]).reshape(-1, 2),
+                self.actuators.bounds,
+            ]
+        )
+        pattern = np.concatenate([paths.structure().T, self._actuator_structure()], axis=1)[
+            self.rows
+        ]
+        self.blocks = self._blocks(pattern)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The muscles' names."""
+        return self.paths.names
+
+    def _actuator_structure(self) -> npt.NDArray[np.bool_]:
+        """(n, K) coordinates each actuator can act on: the dofs between its two bodies."""
+        multibody = self.paths.multibody
+        model = multibody.model
+        result = np.zeros((multibody.nq, self.controls), dtype=bool)
+        for k, actuator in enumerate(self.actuators.actuators):
+            if actuator.kind == 'CoordinateActuator':
+                result[multibody.coordinates.index(actuator.coordinate), k] = True
+                continue
+            joints: set[int] = set()
+            for body in (actuator.body, actuator.other_body):
+                joints ^= set(model.supports[model.frames[multibody.body_frames[body]].parentJoint])
+            dofs = [model.joints[j].idx_v for j in joints if j > 0]
+            result[multibody.drivers[dofs], k] = True
+        return result
+
+    def _blocks(self, pattern: npt.NDArray[np.bool_]) -> list[_Block]:
+        """The connected components of the equations-variables graph."""
+        equations = pattern.shape[0]
+        graph = sparse.bmat(
+            [[None, sparse.csr_matrix(pattern)], [sparse.csr_matrix(pattern.T), None]]
+        )
+        count, labels = connected_components(graph, directed=False)
+        blocks = []
+        for label in range(count):
+            rows = np.flatnonzero(labels[:equations] == label)
+            columns = np.flatnonzero(labels[equations:] == label)
+            muscles = int(np.sum(columns < self.muscles))
+            blocks.append(_Block(pattern[np.ix_(rows, columns)], rows, columns, muscles))
+        return blocks
+
+    def solve(self, q: FloatArray, u: FloatArray, tau: FloatArray) -> Solution:
+        """Recruit the muscles for one frame.
+
+        Args:
+            q: (n,) coordinates, rad or m, in the model's order.
+            u: (n,) speeds, rad/s or m/s (for the force-velocity curves).
+            tau: (n,) generalized forces to produce, N m or N.
+
+        """
+        started = time.perf_counter()
+        q, u, tau = (np.asarray(x, dtype=np.float64) for x in (q, u, tau))
+        finite = np.isfinite(q).all() and np.isfinite(u).all() and np.isfinite(tau[self.rows]).all()
+        if not finite:
+            return self._failed(started, INVALID, 0)
+        lengths, arms = self.paths.frame(q)
+        if self.tendons is None:
+            optimal = self.max_force
+        else:
+            optimal = self.tendons.capacity(lengths, -(arms @ u))
+        coefficients = np.concatenate([arms.T * optimal, self.actuators.matrix(q)], axis=1)[
+            self.rows
+        ]
+        target = tau[self.rows]
+        x = np.empty(self.muscles + self.controls)
+        overflow = np.zeros(self.paths.multibody.nq)
+        total = 0
+        for block in self.blocks:
+            values, spill, status, iterations = block.solve(
+                self.criterion,
+                coefficients[np.ix_(block.rows, block.columns)],
+                target[block.rows],
+                self.bounds[block.columns],
+            )
+            total += iterations
+            if status != SOLVED:
+                return self._failed(started, FAILED, total)
+            x[block.columns] = values
+            overflow[self.rows[block.rows]] = spill
+        activations, control = x[: self.muscles], x[self.muscles :]
+        flagged = np.abs(overflow).max(initial=0.0) > OVERFLOW_TOLERANCE
+        return Solution(
+            activations=activations,
+            forces=activations * optimal,
+            optimal_forces=optimal,
+            controls=control,
+            actuator_forces=control * self.actuators.optimal_force,
+            overflow=overflow,
+            status=OVERFLOW if flagged else SOLVED,
+            iterations=total,
+            seconds=time.perf_counter() - started,
+        )
+
+    def _failed(self, started: float, status: str, iterations: int) -> Solution:
+        """A frame without a solution: every output NaN."""
+        muscles, controls = np.full(self.muscles, np.nan), np.full(self.controls, np.nan)
+        return Solution(
+            activations=muscles,
+            forces=muscles,
+            optimal_forces=muscles,
+            controls=controls,
+            actuator_forces=controls,
+            overflow=np.full(self.paths.multibody.nq, np.nan),
+            status=status,
+            iterations=iterations,
+            seconds=time.perf_counter() - started,
+        )

@@ -1,0 +1,98 @@
+"""Static optimisation of a whole trial, as OpenSim's AnalyzeTool with a StaticOptimization.
+
+Coordinates (.mot/.sto) are differentiated (and low-passed if a cutoff is
+given, :func:`kinestream.core.id_tool.smoothed_trajectory`); the joint torques
+of every ``step_interval``-th frame in the time range come from inverse
+dynamics with the external loads; each frame is then recruited by a
+:class:`~kinestream.core.recruitment.StaticOptimization`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinestream.core.dynamics import inverse_dynamics
+from kinestream.core.id_tool import smoothed_trajectory
+from kinestream.core.model.external_loads import body_loads
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from kinestream.core.model.external_loads import ExternalLoads
+    from kinestream.core.opensim_files import Table
+    from kinestream.core.recruitment import Solution, StaticOptimization
+
+    FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class TrialRecruitment:
+    """Recruitment over F frames of M muscles, K actuators and n coordinates.
+
+    Attributes:
+        times: (F,) s.
+        q, u, tau: (F, n) coordinates, speeds and the joint torques recruited.
+        activations, forces: (F, M), forces in N.
+        actuator_forces: (F, K) N or N m.
+        overflow: (F, n) torque neither muscles nor actuators produced.
+        status: per frame, as :class:`~kinestream.core.recruitment.Solution`.
+        seconds: (F,) solve time per frame, moment arms included.
+
+    """
+
+    times: FloatArray
+    q: FloatArray
+    u: FloatArray
+    tau: FloatArray
+    activations: FloatArray
+    forces: FloatArray
+    actuator_forces: FloatArray
+    overflow: FloatArray
+    status: tuple[str, ...]
+    seconds: FloatArray
+
+
+def stack_solutions(
+    times: FloatArray, q: FloatArray, u: FloatArray, tau: FloatArray, solutions: list[Solution]
+) -> TrialRecruitment:
+    """The frames' solutions as one record."""
+    return TrialRecruitment(
+        times=times,
+        q=q,
+        u=u,
+        tau=tau,
+        activations=np.array([s.activations for s in solutions]),
+        forces=np.array([s.forces for s in solutions]),
+        actuator_forces=np.array([s.actuator_forces for s in solutions]),
+        overflow=np.array([s.overflow for s in solutions]),
+        status=tuple(s.status for s in solutions),
+        seconds=np.array([s.seconds for s in solutions]),
+    )
+
+
+def run_static_optimization(
+    optimization: StaticOptimization,
+    table: Table,
+    loads: ExternalLoads | None = None,
+    *,
+    cutoff: float | None = None,
+    step_interval: int = 1,
+    start: float = -np.inf,
+    end: float = np.inf,
+) -> TrialRecruitment:
+    """Recruit every ``step_interval``-th frame of ``table`` in [start, end] s, and the last one."""
+    multibody = optimization.paths.multibody
+    trajectory = smoothed_trajectory(multibody, table, cutoff=cutoff)
+    inside = np.flatnonzero((trajectory.times >= start - 1e-9) & (trajectory.times <= end + 1e-9))
+    chosen = inside[::step_interval]
+    if len(inside) and chosen[-1] != inside[-1]:  # OpenSim's analysis also records at its end
+        chosen = np.append(chosen, inside[-1])
+    times = trajectory.times[chosen]
+    q, u, udot = trajectory.q[chosen], trajectory.u[chosen], trajectory.udot[chosen]
+    applied = body_loads(loads, times) if loads is not None else []
+    tau = inverse_dynamics(multibody, q, u, udot, applied)
+    solutions = [optimization.solve(q[k], u[k], tau[k]) for k in range(len(times))]
+    return stack_solutions(times, q, u, tau, solutions)
