@@ -58,6 +58,7 @@ bench: setup
 	-$(MAKE) --no-print-directory $(VENV)-opensim/.ok
 	$(PY) bench/replay_record.py
 	$(PY) bench/inverse_dynamics.py
+	$(PY) bench/static_optimization.py
 
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream

@@ -44,11 +44,12 @@ def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
     return min(times)
 
 
-def opensim_run(script: str) -> dict[str, object] | None:
+def opensim_run(script: str, folder: Path = FOLDER) -> dict[str, object] | None:
+    """Run a bench script in the OpenSim venv on ``folder``: its JSON line, None without OpenSim."""
     if not OPENSIM_PYTHON.exists():
         return None
     result = subprocess.run(
-        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / script), str(FOLDER)],
+        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / script), str(folder)],
         capture_output=True,
         text=True,
         check=False,

@@ -78,7 +78,7 @@ MAX_STEPS = 50  # SQP steps
 TINY = 1e-6
 ARMIJO = 1e-4
 STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
-MIN_MAX_SLACK = 1e-7  # activation above the least maximum allowed in the second stage
+MIN_MAX_SLACK = 1e-6  # activation above the least maximum allowed in the second stage
 OSQP_SETTINGS = {
     'verbose': False,
     'eps_abs': 1e-5,
@@ -395,8 +395,9 @@ class _Block:
             lower=np.minimum(bounds[:m, 0], upper),
             upper=upper,
         )
-        x = np.concatenate([activations, controls])
-        return x, overflow, status, int(result.nit)
+        if status != SOLVED:  # HiGHS's QP can fail on a nearly-point set: keep the LP's vertex,
+            activations = x[:m]  # a min/max solution too, without the tie-break
+        return np.concatenate([activations, controls]), overflow, SOLVED, int(result.nit)
 
 
 def _new_highs() -> highspy.Highs:

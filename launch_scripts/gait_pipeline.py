@@ -6,6 +6,7 @@ r"""Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim d
     gait_pipeline.py --c3d C3D --model custom --height H --mass M --plates 1=LFoot,2=RFoot \
                      --record DIR
                      [--rate R] [--cutoff HZ] [--window N] [--compare STO] [--summary]
+                     [--muscles polynomial|minmax [--p P] [--actuators XML]]
 
 With --trc: markers and ground reactions replayed, inverse kinematics node
 (causal derivatives, a lag of (window - 1) / 2 frames), inverse dynamics node.
@@ -18,6 +19,9 @@ before and after, the calibration saved beside the bag), then markers and
 plates replayed, IK and ID nodes; --plates assigns plates to bodies (1=LFoot,2=RFoot).
 With --compare, prints the largest difference of the recorded torques to an
 OpenSim inverse-dynamics output (.sto), per coordinate, on the frames they share.
+With --muscles, a muscle-force node recruits the muscles of every frame
+(static optimisation; OpenSim muscle physiology for .osim models, CusToM's plain
+maximal forces for custom) and /muscles/forces is recorded too.
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ from kinestream.launch.processes import (
 DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1].parent / 'shared' / 'data'))
 TORQUES = '/dynamics/joint_torques'
 KINEMATICS = '/kinematics/joint_kinematics'
+MUSCLES = '/muscles/forces'
+MUSCLE_METHODS = ('polynomial', 'minmax')
 
 
 def compare(bag: str, reference: str) -> float:
@@ -146,6 +152,15 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         '--cutoff', type=float, default=6.0, help='low-pass of --coordinates, Hz (0: none)'
     )
     parser.add_argument('--compare', default='', help='OpenSim ID output (.sto) to compare with')
+    parser.add_argument(
+        '--muscles',
+        choices=MUSCLE_METHODS,
+        help='also recruit the muscles: static optimisation, polynomial criterion or min/max',
+    )
+    parser.add_argument('--p', type=float, default=2.0, help='exponent of the polynomial criterion')
+    parser.add_argument(
+        '--actuators', default='', help='residual and reserve actuators (OpenSim force set .xml)'
+    )
     add_stream_arguments(parser, rate_help='1 real time, 0 as fast as the graph takes it')
     args = parse_stream_arguments(parser, argv)
     if not args.record:
@@ -178,6 +193,19 @@ def main(argv: list[str] | None = None) -> int:
         'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1}
     }
     derived = [TORQUES, '/dynamics/residuals']
+    consumers = 1  # of the kinematics and torques, besides the recorder
+    if args.muscles:
+        extra['muscle_forces'] = {
+            **model,
+            'method': args.muscles,
+            'p': args.p,
+            'actuators': args.actuators,
+            'physiology': args.model != CUSTOM,
+            'wait_for_subscribers': 1,
+        }
+        extra['inverse_dynamics']['wait_for_subscribers'] = 2
+        derived.append(MUSCLES)
+        consumers = 2
     if args.coordinates:
         source = KINEMATICS
         module, status = 'coordinates_replay', '/kinematics/replay_status'
@@ -187,9 +215,13 @@ def main(argv: list[str] | None = None) -> int:
             'grf': args.grf,
             'cutoff': args.cutoff,
         }
-        waited = [KINEMATICS, '/mocap/force_plates']
+        waited = [f'{KINEMATICS}={1 + consumers}', '/mocap/force_plates']
     else:
-        extra['inverse_kinematics'] = {**model, 'window': args.window, 'wait_for_subscribers': 2}
+        extra['inverse_kinematics'] = {
+            **model,
+            'window': args.window,
+            'wait_for_subscribers': 1 + consumers,
+        }
         source = f'/mocap/markers-{args.window - 1}'
         derived += [KINEMATICS, '/kinematics/joint_states']
         module, status = 'replay', '/mocap/replay_status'
@@ -202,7 +234,10 @@ def main(argv: list[str] | None = None) -> int:
         status_topic=status,
         recorder={
             # the pipeline's own topics only: nothing else on the domain gets into the bag
-            'topics': sorted({*derived, *waited, status, KINEMATICS, '/kinematics/joint_states'}),
+            'topics': sorted(
+                {*derived, *(w.partition('=')[0] for w in waited), status, KINEMATICS}
+                | {'/kinematics/joint_states'}
+            ),
             'finish_derived': [f'{topic}={source}' for topic in derived],
         },
         nodes=extra,

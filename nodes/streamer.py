@@ -78,7 +78,8 @@ class StreamOptions:
         start_paused: wait for ``~/resume`` before the first step.
         wait_for_subscribers: before the first step, wait until every data
             publisher has this many subscribers (0: do not wait).
-        wait_topics: the topics whose subscribers are waited for (empty: every data topic).
+        wait_topics: the topics whose subscribers are waited for (empty: every data
+            topic); ``topic=N`` waits for N subscribers on that topic instead.
         wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
 
     """
@@ -145,7 +146,10 @@ class Streamer:
         self._options = options
         self._first, self._last = step_range(len(times), options.first, options.last)
         self._schedule = Schedule(options.rate)
-        self._wait_topics = {node.resolve_topic_name(t) for t in options.wait_topics}
+        self._wait_topics = {
+            node.resolve_topic_name(topic): int(count) if count else options.wait_for_subscribers
+            for topic, _, count in (entry.partition('=') for entry in options.wait_topics)
+        }
         self._topics = [p.topic_name for p in self._publishers]
         self._counts = dict.fromkeys(self._topics, 0)
         self._unacked = dict.fromkeys(self._topics, 0)
@@ -269,8 +273,8 @@ class Streamer:
                 missing = [
                     p.topic_name
                     for p in self._publishers
-                    if p.get_subscription_count() < wanted
-                    and (not self._wait_topics or p.topic_name in self._wait_topics)
+                    if (not self._wait_topics or p.topic_name in self._wait_topics)
+                    and p.get_subscription_count() < self._wait_topics.get(p.topic_name, wanted)
                 ]
                 if not missing:
                     return

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     import numpy.typing as npt
 
     from kinestream.core.model.multibody import Multibody
+    from kinestream.core.model.osim import OsimModel
 
     FloatArray = npt.NDArray[np.float64]
 
@@ -188,3 +189,25 @@ class ActuatorMap:
             return np.zeros((3, model.nv))
         jacobian = pin.getJointJacobian(model, self._data, joint, pin.ReferenceFrame.WORLD)
         return np.asarray(jacobian[3:])
+
+
+def root_residuals(osim: OsimModel) -> tuple[Actuator, ...]:
+    """A residual CoordinateActuator on each coordinate of the joints to ground.
+
+    No muscle spans ground and the model, so without residual actuators the
+    torques on these coordinates could only overflow. Optimal force 1 and
+    unbounded controls: each residual equals its coordinate's torque.
+    """
+    return tuple(
+        Actuator(
+            name=f'residual_{c.name}',
+            kind='CoordinateActuator',
+            optimal_force=1.0,
+            min_control=-np.inf,
+            max_control=np.inf,
+            coordinate=c.name,
+        )
+        for joint in osim.joints
+        if joint.parent.body == GROUND
+        for c in joint.coordinates
+    )

@@ -16,11 +16,13 @@ import numpy as np
 from kinestream.core.errors import ModelError
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.osim import Marker, read_osim
+from kinestream.core.muscles import custom_leg_muscles, read_muscles
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from kinestream.core.model.osim import OsimModel
+    from kinestream.core.muscles import Muscle
 
 CUSTOM = 'custom'
 
@@ -50,6 +52,43 @@ def save_calibration(
     return path
 
 
+def _read_calibration(calibration: Path | str | None) -> dict[str, Any]:
+    if not calibration:
+        return {}
+    try:
+        saved: dict[str, Any] = json.loads(Path(calibration).read_text(encoding='utf-8'))
+    except (OSError, json.JSONDecodeError) as err:
+        msg = f'{calibration}: cannot read the calibration: {err}'
+        raise ModelError(msg) from err
+    return saved
+
+
+def load_muscles(
+    model: str,
+    *,
+    tables: Path | str | None = None,
+    height: float = 0.0,
+    calibration: Path | str | None = None,
+) -> tuple[Muscle, ...]:
+    """The muscles of an OpenSim model file, or CusToM's leg muscles for ``custom``.
+
+    CusToM's muscle points scale with height only (a calibration's segment
+    factors are not applied to them); the height comes from the calibration
+    when not given.
+
+    Raises:
+        ModelError: missing or malformed input, naming it.
+
+    """
+    if model != CUSTOM:
+        return read_muscles(Path(model))
+    if tables is None:
+        msg = f'model {CUSTOM}: give the folder of its tables (leg_*.csv)'
+        raise ModelError(msg)
+    height = height or float(_read_calibration(calibration).get('height_m', 0.0))
+    return custom_leg_muscles(tables, height=height)
+
+
 def load_model(
     model: str,
     *,
@@ -72,13 +111,7 @@ def load_model(
             msg = f'calibration {calibration}: only for the {CUSTOM} model'
             raise ModelError(msg)
         return read_osim(model)
-    saved: dict[str, Any] = {}
-    if calibration:
-        try:
-            saved = json.loads(Path(calibration).read_text(encoding='utf-8'))
-        except (OSError, json.JSONDecodeError) as err:
-            msg = f'{calibration}: cannot read the calibration: {err}'
-            raise ModelError(msg) from err
+    saved = _read_calibration(calibration)
     height = height or float(saved.get('height_m', 0.0))
     mass = mass or float(saved.get('mass_kg', 0.0))
     if tables is None:

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AnalogFrame.msg"
   "msg/ReplayStatus.msg"
   "msg/JointKinematics.msg"
+  "msg/MuscleForces.msg"
   "srv/Seek.srv"
   DEPENDENCIES std_msgs
 )

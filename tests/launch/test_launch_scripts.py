@@ -335,10 +335,9 @@ def side_step(data: Path, plates: str, bag: Path) -> list[str]:
 
 
 def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
+    """CusToM's legs on the side step, through to the muscles (min/max, plain maximal forces)."""
     bag = tmp_path / 'side_step'
-    result = launch(
-        *side_step(data, '1=LFoot,2=RFoot', bag),
-    )
+    result = launch(*side_step(data, '1=LFoot,2=RFoot', bag), '--muscles', 'minmax')
     assert result.returncode == 0, result.stderr
     line = next(x for x in result.stdout.splitlines() if x.startswith('calibration on'))
     calibrated = float(line.split('nominal, ')[1].split(' mm')[0])
@@ -346,6 +345,27 @@ def test_gait_pipeline_c3d_custom_model(tmp_path: Path, data: Path) -> None:
     assert (tmp_path / 'side_step.calibration.json').is_file()
     counts = bag_info(bag).message_counts
     assert counts['/dynamics/joint_torques'] == counts['/kinematics/joint_kinematics'] == 203 - 8
+    assert counts['/muscles/forces'] == 203 - 8
+    from rosbags.highlevel import AnyReader  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+    statuses: dict[str, int] = defaultdict(int)
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        connections = [c for c in reader.connections if c.topic == '/muscles/forces']
+        messages = [
+            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections)
+        ]
+    for message in messages:
+        statuses[message.status] += 1
+        assert message.method == 'minmax'
+        assert len(message.force) == 82
+        assert np.isfinite(message.force).all()
+        assert max(message.activation) <= 1.0 + 1e-6
+        assert message.dropped_frames == 0
+    # CusToM's leg muscles fall a few N m short on the subtalar joints in much of the trial:
+    # those frames are solved and flagged, their shortfall reported
+    print(dict(statuses))
+    assert set(statuses) <= {'solved', 'overflow'}
 
 
 def test_gait_pipeline_unknown_plate_body_is_named(tmp_path: Path, data: Path) -> None:

@@ -1,0 +1,65 @@
+"""Static optimisation per frame on gait2392's SO trial (151 frames), beside OpenSim's.
+
+Ours: every frame solved from its coordinates, speeds and torques, moment arms
+and muscle capacities included (the inverse dynamics before is not counted:
+OpenSim's figure includes its own), for p = 2 (OSQP), p = 3 (SQP) and min/max.
+OpenSim 4.6's AnalyzeTool + StaticOptimization runs in the optional bench venv
+(.venv-opensim, made by `make bench`; skipped when absent) on the same files.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from inverse_dynamics import DATA, opensim_run
+
+from kinestream.core.model.actuators import read_actuators
+from kinestream.core.model.external_loads import read_external_loads
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.muscles import MusclePaths, read_muscles
+from kinestream.core.opensim_files import read_table
+from kinestream.core.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.so_tool import run_static_optimization
+
+FOLDER = DATA / 'gait2392_so'
+PASSES = 3  # the trial solved this many times in a row; the fastest pass counts
+
+
+def main() -> int:
+    model = FOLDER / 'subject01_simbody_adjusted_StaticOp.osim'
+    paths = MusclePaths(build_multibody(read_osim(model)), read_muscles(model))
+    actuators = read_actuators(FOLDER / 'gait2392_SO_weak_Residual_Actuators.xml')
+    kinematics = read_table(FOLDER / 'subject01_walk1_Kinematics.sto')
+    loads = read_external_loads(FOLDER / 'foot_floor_loads.xml')
+    opensim = opensim_run('opensim_so.py', FOLDER)
+    reference = None
+    if opensim is None:
+        print('OpenSim column skipped: no .venv-opensim (`make bench` makes it)')
+    else:
+        reference = float(opensim['seconds']) / int(opensim['frames'])
+        print(
+            f'OpenSim {opensim["version"]} StaticOptimization: {reference * 1e3:.1f} ms per frame '
+            f'({opensim["frames"]} frames)'
+        )
+    for label, criterion in (
+        ('polynomial p = 2 (OSQP)', Polynomial(2.0)),
+        ('polynomial p = 3 (SQP)', Polynomial(3.0)),
+        ('min/max (HiGHS)', MinMax()),
+    ):
+        optimization = StaticOptimization(paths, actuators, criterion=criterion)
+        best = np.inf
+        for _ in range(PASSES):
+            trial = run_static_optimization(
+                optimization, kinematics, loads, step_interval=10, start=0.5, end=1.999
+            )
+            best = min(best, float(np.mean(trial.seconds)))
+        ratio = f', {reference / best:.0f}x OpenSim' if reference else ''
+        statuses = {s: trial.status.count(s) for s in set(trial.status)}
+        print(f'ours, {label}: {best * 1e3:.3f} ms per frame{ratio}  {statuses}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""The muscle-force node on gait2392's SO trial: real messages in, the core's solution out."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from conftest import Spinner, wait_for
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from kinestream.core.model.actuators import read_actuators
+from kinestream.core.model.external_loads import read_external_loads
+from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.osim import read_osim
+from kinestream.core.muscles import MusclePaths, read_muscles
+from kinestream.core.opensim_files import read_table
+from kinestream.core.recruitment import INVALID, SOLVED, StaticOptimization
+from kinestream.core.so_tool import run_static_optimization
+from kinestream.nodes.joint_messages import joint_kinematics, joint_state
+from kinestream.nodes.muscle_forces import MuscleForcesNode
+from kinestream_msgs.msg import JointKinematics, MuscleForces
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+TIMEOUT = 60.0
+FRAMES = 30
+QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture(scope='module')
+def trial(data: Path):
+    folder = data / 'opensim' / 'gait2392_so'
+    model = folder / 'subject01_simbody_adjusted_StaticOp.osim'
+    actuators = folder / 'gait2392_SO_weak_Residual_Actuators.xml'
+    multibody = build_multibody(read_osim(model))
+    optimization = StaticOptimization(
+        MusclePaths(multibody, read_muscles(model)), read_actuators(actuators)
+    )
+    recruited = run_static_optimization(
+        optimization,
+        read_table(folder / 'subject01_walk1_Kinematics.sto'),
+        read_external_loads(folder / 'foot_floor_loads.xml'),
+        step_interval=10,
+        end=0.5 + (FRAMES - 1) * 0.01,
+    )
+    return model, actuators, multibody, recruited
+
+
+def test_muscle_forces_node_publishes_the_core_solution(ros_context, trial) -> None:
+    model, actuators, multibody, recruited = trial
+    node = MuscleForcesNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('model', value=str(model)),
+            Parameter('actuators', value=str(actuators)),
+        ],
+    )
+    source = Node('muscle_source', context=ros_context)
+    received: list[MuscleForces] = []
+    source.create_subscription(MuscleForces, 'muscles/forces', received.append, QOS)
+    kinematics = source.create_publisher(JointKinematics, 'kinematics/joint_kinematics', QOS)
+    torques = source.create_publisher(JointState, 'dynamics/joint_torques', QOS)
+    spinner = Spinner(ros_context, [node, source])
+    try:
+        wait_for(
+            lambda: (
+                kinematics.get_subscription_count()
+                and torques.get_subscription_count()
+                and node.count_subscribers('muscles/forces')
+            ),
+            TIMEOUT,
+            'discovery',
+        )
+        names = multibody.coordinates
+        bad = len(recruited.times) // 2
+        for k, t in enumerate(recruited.times):
+            tau = recruited.tau[k].copy()
+            if k == bad:
+                tau[10] = np.nan
+            # torques first for half the frames: the node pairs by stamp, in any order
+            messages = [
+                (
+                    kinematics,
+                    joint_kinematics(
+                        float(t),
+                        'ground',
+                        names,
+                        (recruited.q[k], recruited.u[k], np.zeros(len(names))),
+                    ),
+                ),
+                (torques, joint_state(float(t), 'ground', names, effort=tau)),
+            ]
+            for publisher, message in messages[:: 1 if k % 2 else -1]:
+                publisher.publish(message)
+        wait_for(lambda: len(received) >= len(recruited.times), TIMEOUT, 'every frame solved')
+    finally:
+        spinner.stop()
+    assert [m.status for m in received].count(INVALID) == 1
+    assert received[bad].status == INVALID
+    assert np.isnan(received[bad].force).all()
+    for k, message in enumerate(received):
+        assert message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 == pytest.approx(
+            recruited.times[k], abs=1e-9
+        )
+        if k == bad:
+            continue
+        assert message.status == SOLVED
+        assert list(message.name) == list(node.optimization.names)
+        np.testing.assert_allclose(message.force, recruited.forces[k], atol=0.5, rtol=1e-3)
+        np.testing.assert_allclose(message.actuator_force, recruited.actuator_forces[k], atol=0.05)
+        assert message.solve_time > 0
+    assert received[-1].dropped_frames == 0
+    print(
+        f'\nnode: {np.mean([m.solve_time for m in received]) * 1e3:.2f} ms per frame, '
+        f'late {received[-1].late_frames} of {len(received)}'
+    )
