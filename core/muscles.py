@@ -25,7 +25,11 @@ from kinestream.core.errors import ModelError
 from kinestream.core.hill import THELEN, read_thelen_curves
 from kinestream.core.model.custom import MIRROR, REFERENCE_HEIGHT, read_rows
 from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
-from kinestream.core.model.multibody import point_jacobians, points_in_ground
+from kinestream.core.model.multibody import (
+    moving_coordinates,
+    point_jacobians,
+    points_in_ground,
+)
 from kinestream.core.model.osim import XmlReader, parse_xml
 
 if TYPE_CHECKING:
@@ -224,17 +228,9 @@ class MusclePaths:
         path's bodies relative to another (it supports some of them but not all),
         or when it moves a point along its body.
         """
-        multibody = self.multibody
-        model = multibody.model
-        result = np.zeros((len(self.muscles), multibody.nq), dtype=bool)
+        result = np.zeros((len(self.muscles), self.multibody.nq), dtype=bool)
         for m, muscle in enumerate(self.muscles):
-            joints = {
-                model.frames[multibody.body_frames[p.body]].parentJoint for p in muscle.points
-            }
-            supports = [set(model.supports[j]) for j in joints]
-            moving = set.union(*supports) - set.intersection(*supports)
-            dofs = [model.joints[j].idx_v for j in moving if j > 0]
-            result[m, multibody.drivers[dofs]] = True
+            result[m, moving_coordinates(self.multibody, [p.body for p in muscle.points])] = True
             for point in muscle.points:
                 for coordinate, _ in point.moving or ():
                     if coordinate:

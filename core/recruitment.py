@@ -491,7 +491,7 @@ class StaticOptimization:
                 self.actuators.bounds,
             ]
         )
-        pattern = np.concatenate([paths.structure().T, self._actuator_structure()], axis=1)[
+        pattern = np.concatenate([paths.structure().T, self.actuators.structure()], axis=1)[
             self.rows
         ]
         self.blocks = self._blocks(pattern)
@@ -500,22 +500,6 @@ class StaticOptimization:
     def names(self) -> tuple[str, ...]:
         """The muscles' names."""
         return self.paths.names
-
-    def _actuator_structure(self) -> npt.NDArray[np.bool_]:
-        """(n, K) coordinates each actuator can act on: the dofs between its two bodies."""
-        multibody = self.paths.multibody
-        model = multibody.model
-        result = np.zeros((multibody.nq, self.controls), dtype=bool)
-        for k, actuator in enumerate(self.actuators.actuators):
-            if actuator.kind == 'CoordinateActuator':
-                result[multibody.coordinates.index(actuator.coordinate), k] = True
-                continue
-            joints: set[int] = set()
-            for body in (actuator.body, actuator.other_body):
-                joints ^= set(model.supports[model.frames[multibody.body_frames[body]].parentJoint])
-            dofs = [model.joints[j].idx_v for j in joints if j > 0]
-            result[multibody.drivers[dofs], k] = True
-        return result
 
     def _blocks(self, pattern: npt.NDArray[np.bool_]) -> list[_Block]:
         """The connected components of the equations-variables graph."""

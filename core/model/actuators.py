@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
-from kinestream.core.model.multibody import point_jacobians
+from kinestream.core.model.multibody import moving_coordinates, point_jacobians
 from kinestream.core.model.osim import GROUND, XmlReader, parse_xml
 
 if TYPE_CHECKING:
@@ -180,6 +180,18 @@ class ActuatorMap:
                 )
             result[:, k] = direction @ jacobian @ coupling
         return result * self.optimal_force
+
+    def structure(self) -> npt.NDArray[np.bool_]:
+        """(n, K) true where an actuator can act: its coordinate, or the dofs between its bodies."""
+        multibody = self.multibody
+        result = np.zeros((multibody.nq, len(self.actuators)), dtype=bool)
+        for k, actuator in enumerate(self.actuators):
+            if actuator.kind == 'CoordinateActuator':
+                result[multibody.coordinates.index(actuator.coordinate), k] = True
+            else:
+                bodies = [actuator.body, actuator.other_body]
+                result[moving_coordinates(multibody, bodies), k] = True
+        return result
 
     def _angular(self, frame_id: int) -> FloatArray:
         """(3, nv) angular velocity Jacobian of a body, ground axes (zero for ground)."""

@@ -125,6 +125,20 @@ class Multibody:
         return np.asarray(weighted @ self.incidence, dtype=np.float64)
 
 
+def moving_coordinates(multibody: Multibody, bodies: Sequence[str]) -> IntArray:
+    """Coordinates that move some of ``bodies`` relative to the others.
+
+    A joint does when it supports some of the bodies but not all of them: its
+    dofs' driving coordinates, sorted and without repeats.
+    """
+    model = multibody.model
+    joints = {model.frames[multibody.body_frames[b]].parentJoint for b in bodies}
+    supports = [set(model.supports[j]) for j in joints]
+    moving = set.union(*supports) - set.intersection(*supports)
+    dofs = [model.joints[j].idx_v for j in moving if j > 0]
+    return np.unique(multibody.drivers[dofs])
+
+
 def points_in_ground(
     data: pin.Data, joints: Sequence[int], joint_of: IntArray, in_joint: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
