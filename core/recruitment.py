@@ -501,6 +501,22 @@ class StaticOptimization:
         """The muscles' names."""
         return self.paths.names
 
+    def coefficients(self, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The equations' coefficients at one state, and the muscles' optimal forces.
+
+        Returns:
+            (n, M + K) generalized force of each muscle at full activation (moment
+            arms times optimal force) and of each actuator at control 1; and the
+            (M,) optimal forces, N.
+
+        """
+        lengths, arms = self.paths.frame(q)
+        if self.tendons is None:
+            optimal = self.max_force
+        else:
+            optimal = self.tendons.capacity(lengths, -(arms @ u))
+        return np.concatenate([arms.T * optimal, self.actuators.matrix(q)], axis=1), optimal
+
     def _blocks(self, pattern: npt.NDArray[np.bool_]) -> list[_Block]:
         """The connected components of the equations-variables graph."""
         equations = pattern.shape[0]
@@ -530,14 +546,8 @@ class StaticOptimization:
         finite = np.isfinite(q).all() and np.isfinite(u).all() and np.isfinite(tau[self.rows]).all()
         if not finite:
             return self._failed(started, INVALID, 0)
-        lengths, arms = self.paths.frame(q)
-        if self.tendons is None:
-            optimal = self.max_force
-        else:
-            optimal = self.tendons.capacity(lengths, -(arms @ u))
-        coefficients = np.concatenate([arms.T * optimal, self.actuators.matrix(q)], axis=1)[
-            self.rows
-        ]
+        coefficients, optimal = self.coefficients(q, u)
+        coefficients = coefficients[self.rows]
         target = tau[self.rows]
         x = np.empty(self.muscles + self.controls)
         overflow = np.zeros(self.paths.multibody.nq)

@@ -10,8 +10,7 @@ import pytest
 from scipy.optimize import linprog, minimize
 
 from kinestream.core.errors import ModelError
-from kinestream.core.hill import RigidTendon
-from kinestream.core.model.actuators import ActuatorMap, read_actuators
+from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
@@ -87,13 +86,6 @@ def _frames(so, count: int = 6):
     return paths, actuators, trial, pick
 
 
-def _coefficients(paths: MusclePaths, actuators, q, u) -> tuple[np.ndarray, np.ndarray]:
-    """Muscle (n, M) and actuator (n, K) generalized forces per unit activation or control."""
-    lengths, arms = paths.frame(q)
-    optimal = RigidTendon(paths.muscles).capacity(lengths, -(arms @ u))
-    return arms.T * optimal, ActuatorMap(paths.multibody, actuators).matrix(q)
-
-
 def test_recruitment_min_max_has_the_least_largest_activation(so) -> None:
     paths, actuators, trial, pick = _frames(so)
     optimization = StaticOptimization(paths, actuators, criterion=MinMax())
@@ -101,7 +93,11 @@ def test_recruitment_min_max_has_the_least_largest_activation(so) -> None:
     for k in pick:
         solution = optimization.solve(trial.q[k], trial.u[k], trial.tau[k])
         assert solution.status == SOLVED
-        muscles, others = _coefficients(paths, actuators, trial.q[k], trial.u[k])
+        coefficients, _ = optimization.coefficients(trial.q[k], trial.u[k])
+        muscles, others = (
+            coefficients[:, : len(paths.muscles)],
+            coefficients[:, len(paths.muscles) :],
+        )
         produced = muscles @ solution.activations + others @ solution.controls
         np.testing.assert_allclose(produced, trial.tau[k], atol=1e-3)
         # independent LP over [a, t] with the actuators where ours put them: min t, a_i <= t
@@ -145,7 +141,7 @@ def test_recruitment_polynomial_agrees_with_a_general_solver(so, p: float) -> No
     optimization = StaticOptimization(paths, actuators, criterion=Polynomial(p))
     solution = optimization.solve(trial.q[k], trial.u[k], trial.tau[k])
     assert solution.status == SOLVED
-    muscles, _ = _coefficients(paths, actuators, trial.q[k], trial.u[k])
+    muscles = optimization.coefficients(trial.q[k], trial.u[k])[0][:, : len(paths.muscles)]
     leg = [j for j, c in enumerate(paths.multibody.coordinates) if c.endswith('_r')]
     chosen = np.flatnonzero(np.abs(muscles[leg]).sum(axis=0) > 0)
     matrix, target = muscles[np.ix_(leg, chosen)], trial.tau[k][leg]
