@@ -135,34 +135,42 @@ class Solution:
 
 
 class _Programme:
-    """One OSQP problem with a fixed sparsity pattern, updated frame by frame.
+    """One frame's quadratic programme of a block, solved again every frame.
 
-    Variables z = [x (V), and with ``overflow`` s+ and s- (E each)]; constraint
-    rows = [E equations; bounds of z]. ``pattern`` (E, V) is the structure of
-    the equations' coefficients of x.
+    Variables z = [x (V), and with ``overflow`` s+ and s- (E each)]. Without
+    overflow variables: OSQP, with a fixed sparsity pattern (``pattern`` (E, V),
+    the structure of the equations' coefficients of x; constraint rows =
+    [E equations; bounds of z]) and warm-started from the last solution. With
+    them (a frame found infeasible): HiGHS's active-set QP solver, ``highs``,
+    as ADMM stalls on the exact penalty's large linear costs.
     """
 
-    def __init__(self, pattern: npt.NDArray[np.bool_], *, overflow: bool) -> None:
+    def __init__(
+        self,
+        pattern: npt.NDArray[np.bool_],
+        *,
+        overflow: bool,
+        highs: highspy.Highs | None = None,
+    ) -> None:
         equations, variables = pattern.shape
         self.equations, self.variables, self.overflow = equations, variables, overflow
-        size = variables + (2 * equations if overflow else 0)
-        columns = [sparse.csc_matrix(pattern.astype(np.float64))]
-        if overflow:
-            eye = sparse.identity(equations, format='csc')
-            columns += [eye, -eye]
-        blocks = [sparse.hstack(columns), sparse.identity(size, format='csc')]
-        constraint = sparse.csc_matrix(sparse.vstack(blocks, format='csc'))
+        self.size = variables + (2 * equations if overflow else 0)
+        self._highs = highs
+        self._solver: osqp.OSQP | None = None
+        self._start: tuple[FloatArray, FloatArray] | None = None
+        constraint = sparse.csc_matrix(
+            sparse.vstack(
+                [sparse.csc_matrix(pattern.astype(np.float64)), sparse.identity(variables)],
+                format='csc',
+            )
+        )
         constraint.sort_indices()
-        self.size = size
         self.constraint = constraint
         # the entries of the constraint's data that hold the equations' coefficients
         rows = constraint.indices
-        owner = np.repeat(np.arange(size), np.diff(constraint.indptr))
-        chosen = np.flatnonzero((rows < equations) & (owner < variables))
+        chosen = np.flatnonzero(rows < equations)
+        owner = np.repeat(np.arange(variables), np.diff(constraint.indptr))
         self._chosen, self._rows, self._columns = chosen, rows[chosen], owner[chosen]
-        self._solver: osqp.OSQP | None = None
-        self._start: tuple[FloatArray, FloatArray] | None = None
-        self._highs: highspy.Highs | None = None
 
     def limits(self, target: FloatArray, bounds: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Lower and upper bounds of the constraint rows for equations = ``target``."""
@@ -193,29 +201,26 @@ class _Programme:
     ) -> tuple[FloatArray, str, int]:
         """Solve with diagonal ``hessian`` (size,); (z, status, iterations).
 
-        Without overflow variables: OSQP, warm-started from the last solution.
-        With them (a frame found infeasible): HiGHS's active-set QP solver, as
-        ADMM stalls on the exact penalty's large linear costs.
+        See the class docstring for the solver used.
         """
+        lower, upper = self.limits(target, bounds)
         if self.overflow:
             if self._highs is None:
-                self._highs = _new_highs()
+                msg = 'internal error: a programme with overflow variables needs HiGHS'
+                raise RuntimeError(msg)
             eye = np.eye(self.equations)
-            lower, upper = self.limits(target, bounds)
-            size = self.size
             z, status = _highs_qp(
                 self._highs,
                 hessian=hessian,
                 linear=linear,
                 matrix=np.hstack([coefficients, eye, -eye]),
                 target=target,
-                lower=lower[self.equations : self.equations + size],
-                upper=upper[self.equations : self.equations + size],
+                lower=lower[self.equations :],
+                upper=upper[self.equations :],
             )
             return z, status, 0
         values = self.constraint.data.copy()
         values[self._chosen] = coefficients[self._rows, self._columns]
-        lower, upper = self.limits(target, bounds)
         if self._solver is None:
             self._solver = osqp.OSQP()
             self._solver.setup(
@@ -243,10 +248,9 @@ class _Programme:
 class _Block:
     """An independent part of the problem: equations ``rows``, variables ``columns`` of [a, c].
 
-    The first ``muscles`` columns are muscle activations. Each criterion has a
-    programme without overflow variables (ADMM converges several times faster
-    without them) and one with them, made and used only when the first finds
-    the frame infeasible.
+    The first ``muscles`` columns are muscle activations. A frame is solved
+    first without overflow variables (ADMM converges several times faster
+    without them), and with them only when that finds the frame infeasible.
     """
 
     def __init__(
@@ -265,8 +269,16 @@ class _Block:
     def programme(self, *, overflow: bool) -> _Programme:
         """The block's programme with or without overflow variables, made on first use."""
         if overflow not in self._programmes:
-            self._programmes[overflow] = _Programme(self._pattern, overflow=overflow)
+            self._programmes[overflow] = _Programme(
+                self._pattern, overflow=overflow, highs=self.highs() if overflow else None
+            )
         return self._programmes[overflow]
+
+    def highs(self) -> highspy.Highs:
+        """The block's HiGHS instance, made on first use."""
+        if self._highs is None:
+            self._highs = _new_highs()
+        return self._highs
 
     def solve(
         self, criterion: Criterion, coefficients: FloatArray, target: FloatArray, bounds: FloatArray
@@ -384,10 +396,8 @@ class _Block:
         overflow = x[m + 2 * k : m + 2 * k + e] - x[m + 2 * k + e : m + 2 * k + 2 * e]
         # among the activations with that largest one, the least sum a^2 (controls kept)
         upper = np.minimum(bounds[:m, 1], largest + MIN_MAX_SLACK)
-        if self._highs is None:
-            self._highs = _new_highs()
         activations, status = _highs_qp(
-            self._highs,
+            self.highs(),
             hessian=np.full(m, 2.0),
             linear=np.zeros(m),
             matrix=coefficients[:, :m],
