@@ -44,7 +44,7 @@ from kinestream.core.plates import (
     reference_point,
 )
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import joint_state, stamp_seconds
+from kinestream.nodes.joint_messages import joint_state, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
@@ -58,6 +58,7 @@ OUTPUT_QOS = QoSProfile(
 )
 PLATE_HISTORY = 2.0  # s of plate samples kept
 NEAR = 0.05  # s: plate frames this close to a kinematic frame are merged to interpolate at it
+KINEMATICS = 'kinematics/joint_kinematics'
 AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
 
 
@@ -116,9 +117,7 @@ class InverseDynamicsNode(Node):
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(
-            JointKinematics, 'kinematics/joint_kinematics', self._on_kinematics, INPUT_QOS
-        )
+        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
         if self._use_plates:
             self.create_subscription(
                 ForcePlateFrame, 'mocap/force_plates', self._on_plates, INPUT_QOS
@@ -162,12 +161,7 @@ class InverseDynamicsNode(Node):
         self._process(stale=False)
 
     def _on_kinematics(self, message: JointKinematics) -> None:
-        if list(message.name) != list(self.multibody.coordinates):
-            self.get_logger().error(
-                "kinematics/joint_kinematics: coordinate names differ from the model's; "
-                'frame dropped',
-                throttle_duration_sec=5.0,
-            )
+        if not names_match(self, KINEMATICS, message.name, self.multibody.coordinates):
             return
         self._pending.append(message)
         self._process(stale=False)

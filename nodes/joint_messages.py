@@ -5,6 +5,7 @@ from __future__ import annotations
 from array import array
 from typing import TYPE_CHECKING
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -15,8 +16,8 @@ from kinestream_msgs.msg import JointKinematics
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    import numpy as np
     import numpy.typing as npt
+    from rclpy.node import Node
 
     FloatArray = npt.NDArray[np.float64]
 
@@ -32,8 +33,20 @@ def stamp_seconds(message_header: Header) -> float:
     return float(message_header.stamp.sec + message_header.stamp.nanosec * 1e-9)
 
 
-def _floats(values: FloatArray | Sequence[float]) -> array[float]:
-    return array('d', [float(v) for v in values])
+def floats(values: FloatArray | Sequence[float]) -> array[float]:
+    """A float64[] message field from an array (rclpy takes array('d') fastest)."""
+    return array('d', np.asarray(values, dtype=np.float64).tolist())
+
+
+def names_match(node: Node, topic: str, names: Sequence[str], expected: Sequence[str]) -> bool:
+    """Whether a message's coordinate names are the model's; logs the dropped frame if not."""
+    if list(names) == list(expected):
+        return True
+    node.get_logger().error(
+        f"{topic}: coordinate names differ from the model's; frame dropped",
+        throttle_duration_sec=5.0,
+    )
+    return False
 
 
 def joint_state(
@@ -49,9 +62,9 @@ def joint_state(
     return JointState(
         header=header(seconds, frame_id),
         name=list(names),
-        position=_floats(() if position is None else position),
-        velocity=_floats(() if velocity is None else velocity),
-        effort=_floats(() if effort is None else effort),
+        position=floats(() if position is None else position),
+        velocity=floats(() if velocity is None else velocity),
+        effort=floats(() if effort is None else effort),
     )
 
 
@@ -69,9 +82,9 @@ def joint_kinematics(
     return JointKinematics(
         header=header(seconds, frame_id),
         name=list(names),
-        position=_floats(q),
-        velocity=_floats(u),
-        acceleration=_floats(udot),
+        position=floats(q),
+        velocity=floats(u),
+        acceleration=floats(udot),
         valid=valid,
         marker_rms=marker_rms,
     )

@@ -21,7 +21,6 @@ the rigid-tendon force-length-velocity curves; CusToM's muscles have none),
 from __future__ import annotations
 
 import sys
-from array import array
 from collections import OrderedDict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,7 +38,7 @@ from kinestream.core.muscles import MusclePaths
 from kinestream.core.recruitment import MinMax, Polynomial, StaticOptimization
 from kinestream.core.timeline import to_ns
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import header, stamp_seconds
+from kinestream.nodes.joint_messages import floats, header, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MuscleForces
@@ -53,10 +52,8 @@ OUTPUT_QOS = QoSProfile(
 )
 METHODS = ('polynomial', 'minmax')
 PENDING = 200  # unpaired frames kept per input; older ones are dropped (and counted)
-
-
-def _floats(values: np.ndarray) -> array[float]:
-    return array('d', np.asarray(values, dtype=np.float64).tolist())
+KINEMATICS = 'kinematics/joint_kinematics'
+TORQUES = 'dynamics/joint_torques'
 
 
 class MuscleForcesNode(Node):
@@ -106,44 +103,34 @@ class MuscleForcesNode(Node):
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(
-            JointKinematics, 'kinematics/joint_kinematics', self._on_kinematics, INPUT_QOS
-        )
-        self.create_subscription(JointState, 'dynamics/joint_torques', self._on_torques, INPUT_QOS)
+        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
+        self.create_subscription(JointState, TORQUES, self._on_torques, INPUT_QOS)
 
     def _on_kinematics(self, message: JointKinematics) -> None:
-        if list(message.name) != list(self.coordinates):
-            self.get_logger().error(
-                "kinematics/joint_kinematics: coordinate names differ from the model's; "
-                'frame dropped',
-                throttle_duration_sec=5.0,
-            )
-            return
-        self._kinematics[to_ns(stamp_seconds(message.header))] = message
-        self._pair()
+        if names_match(self, KINEMATICS, message.name, self.coordinates):
+            stamp = to_ns(stamp_seconds(message.header))
+            self._kinematics[stamp] = message
+            self._pair(stamp)
 
     def _on_torques(self, message: JointState) -> None:
-        if list(message.name) != list(self.coordinates):
-            self.get_logger().error(
-                "dynamics/joint_torques: coordinate names differ from the model's; frame dropped",
-                throttle_duration_sec=5.0,
-            )
+        if not names_match(self, TORQUES, message.name, self.coordinates):
             self.dropped_frames += 1
             return
-        self._torques[to_ns(stamp_seconds(message.header))] = message
-        self._pair()
+        stamp = to_ns(stamp_seconds(message.header))
+        self._torques[stamp] = message
+        self._pair(stamp)
 
-    def _pair(self) -> None:
-        for stamp in [s for s in self._torques if s in self._kinematics]:
+    def _pair(self, stamp: int) -> None:
+        """Solve the frame of ``stamp`` once both its messages are in; bound what waits."""
+        if stamp in self._kinematics and stamp in self._torques:
             self._solve(self._kinematics.pop(stamp), self._torques.pop(stamp))
-        # kinematics older than every solved frame will never be paired: forget them
         while len(self._kinematics) > PENDING:
             self._kinematics.popitem(last=False)
         while len(self._torques) > PENDING:
             self._torques.popitem(last=False)
             self.dropped_frames += 1
             self.get_logger().warning(
-                f'dynamics/joint_torques: {self.dropped_frames} frames dropped so far '
+                f'{TORQUES}: {self.dropped_frames} frames dropped so far '
                 '(no kinematics of the same stamp)',
                 throttle_duration_sec=5.0,
             )
@@ -177,13 +164,13 @@ class MuscleForcesNode(Node):
             header=header(t, frame_id),
             method=self.method,
             name=list(self.optimization.names),
-            force=_floats(solution.forces),
-            activation=_floats(solution.activations),
-            optimal_force=_floats(solution.optimal_forces),
+            force=floats(solution.forces),
+            activation=floats(solution.activations),
+            optimal_force=floats(solution.optimal_forces),
             actuator_name=list(self.actuator_names),
-            actuator_force=_floats(solution.actuator_forces),
+            actuator_force=floats(solution.actuator_forces),
             coordinate_name=list(self.coordinates),
-            overflow=_floats(solution.overflow),
+            overflow=floats(solution.overflow),
             status=solution.status,
             iterations=solution.iterations,
             solve_time=solution.seconds,
