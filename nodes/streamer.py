@@ -265,7 +265,7 @@ class Streamer:
 
     def _wait_for_subscribers(self) -> None:
         wanted = self._options.wait_for_subscribers
-        if wanted <= 0:
+        if wanted <= 0 and not any(self._wait_topics.values()):
             return
         deadline = time.monotonic() + self._options.wait_timeout
         with self._wake:
