@@ -65,6 +65,11 @@ def smoothed_trajectory(
     return Trajectory(times=times, q=q, u=u, udot=udot)
 
 
+def in_range(times: FloatArray, start: float, end: float) -> npt.NDArray[np.bool_]:
+    """(F,) which times lie in [start, end] s (to within a nanosecond)."""
+    return np.asarray((times >= start - 1e-9) & (times <= end + 1e-9))
+
+
 def run_inverse_dynamics(
     multibody: Multibody,
     table: Table,
@@ -76,7 +81,7 @@ def run_inverse_dynamics(
 ) -> tuple[FloatArray, FloatArray]:
     """Times (F,) and generalized forces (F, n) of a trial, between ``start`` and ``end`` s."""
     trajectory = smoothed_trajectory(multibody, table, cutoff=cutoff)
-    keep = (trajectory.times >= start - 1e-9) & (trajectory.times <= end + 1e-9)
+    keep = in_range(trajectory.times, start, end)
     times = trajectory.times[keep]
     if isinstance(loads, ExternalLoads):
         applied = body_loads(loads, times)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinestream.core.dynamics import inverse_dynamics
-from kinestream.core.id_tool import smoothed_trajectory
+from kinestream.core.id_tool import in_range, smoothed_trajectory
 from kinestream.core.model.external_loads import body_loads
 
 if TYPE_CHECKING:
@@ -86,7 +86,7 @@ def run_static_optimization(
     """Recruit every ``step_interval``-th frame of ``table`` in [start, end] s, and the last one."""
     multibody = optimization.paths.multibody
     trajectory = smoothed_trajectory(multibody, table, cutoff=cutoff)
-    inside = np.flatnonzero((trajectory.times >= start - 1e-9) & (trajectory.times <= end + 1e-9))
+    inside = np.flatnonzero(in_range(trajectory.times, start, end))
     chosen = inside[::step_interval]
     if len(inside) and chosen[-1] != inside[-1]:  # OpenSim's analysis also records at its end
         chosen = np.append(chosen, inside[-1])

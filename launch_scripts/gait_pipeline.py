@@ -235,8 +235,13 @@ def main(argv: list[str] | None = None) -> int:
         recorder={
             # the pipeline's own topics only: nothing else on the domain gets into the bag
             'topics': sorted(
-                {*derived, *(w.partition('=')[0] for w in waited), status, KINEMATICS}
-                | {'/kinematics/joint_states'}
+                {
+                    *derived,
+                    *(w.partition('=')[0] for w in waited),
+                    status,
+                    KINEMATICS,
+                    '/kinematics/joint_states',
+                }
             ),
             'finish_derived': [f'{topic}={source}' for topic in derived],
         },
