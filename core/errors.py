@@ -15,3 +15,7 @@ class BagError(KinestreamError):
 
 class ModelError(KinestreamError):
     """A model file or table is malformed or uses what kinestream does not support."""
+
+
+class RideError(KinestreamError):
+    """A ride's parameters, profile or trajectory are invalid, or reach a singular configuration."""

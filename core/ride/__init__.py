@@ -1,0 +1,1 @@
+"""The WINX amusement ride: mechanism, seat kinematics, safety envelope, dynamics, profiles."""
