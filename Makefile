@@ -48,6 +48,8 @@ demo: setup
 		--height 1.78 --mass 80 --plates 1=LFoot,2=RFoot --rate 0 \
 		--muscles music --density 3,3 --record $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp \
 		--report $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp.png
+	$(PY) launch_scripts/ride.py --ride $(DATA)/winx/winx_ride.json --duration 30 --rate 0 \
+		--record $(DEMO_DIR)/winx_$$(date +%Y%m%d_%H%M%S) --summary
 
 test: setup
 	$(PY) -m pytest -q tests
@@ -65,6 +67,7 @@ bench: setup
 	$(PY) bench/inverse_dynamics.py
 	$(PY) bench/static_optimization.py
 	$(PY) bench/music.py
+	$(PY) bench/ride.py
 
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream

@@ -36,6 +36,14 @@ def data() -> Path:
     return DATA
 
 
+@pytest.fixture(scope='session')
+def winx(data: Path) -> object:
+    """The WINX ride of ../shared/data/winx, in SI (kinestream.core.ride.parameters.Winx)."""
+    from kinestream.core.ride.parameters import load_winx  # noqa: PLC0415
+
+    return load_winx(data / 'winx' / 'winx_ride.json')
+
+
 def csv_table(path: Path) -> tuple[list[str], np.ndarray]:
     """A reference table (CSV of floats under one header row): its header and (rows, columns)."""
     with path.open() as stream:

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ReplayStatus.msg"
   "msg/JointKinematics.msg"
   "msg/MuscleForces.msg"
+  "msg/RideSafety.msg"
   "srv/Seek.srv"
   DEPENDENCIES std_msgs
 )

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Run the WINX ride: replay a profile (or a sampled trajectory), judge its seat accelerations.
+
+    ride.py [--ride JSON] [--params JSON | --trajectory CSV] [--duration S] [--period P]
+            [--rate R] [--record DIR] [--summary]
+
+Starts the ride replay and the safety monitor (and a recorder with
+--record). With --record, exits once every sample's verdict is recorded,
+then prints the safety summary: the monitor's last verdict, and the offline
+report of the ride computed again from the recorded joint states (time above
+each level, fun seconds, felt jerk).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from kinestream.core.errors import KinestreamError
+from kinestream.core.ride.monitor import SIDES
+from kinestream.core.ride.parameters import load_winx
+from kinestream.core.ride.profiles import sampled_jets, times
+from kinestream.core.ride.recording import read_ride
+from kinestream.core.ride.report import ride_report
+from kinestream.core.ride.seat import seat_motion
+from kinestream.launch.processes import (
+    add_stream_arguments,
+    parse_stream_arguments,
+    run_stream_graph,
+)
+
+RIDE_TOPICS = ['/ride/joint_states', '/ride/seat_accel', '/ride/seat_pose']
+DERIVED = ['/ride/safety', '/diagnostics']
+
+
+def default_ride() -> str:
+    """The WINX description in the shared data ($KINESTREAM_DATA or ../shared/data)."""
+    data = os.environ.get(
+        'KINESTREAM_DATA', str(Path(__file__).parents[1] / '..' / 'shared' / 'data')
+    )
+    return str(Path(data) / 'winx' / 'winx_ride.json')
+
+
+def summary(bag: Path, ride: Path) -> str:
+    """The monitor's last verdict and the offline report from the recorded joint states."""
+    recording = read_ride(bag)
+    winx = load_winx(ride)
+    lines = []
+    if recording.verdicts:
+        last = recording.verdicts[-1]
+        beyond = ', '.join(
+            f'{side} {t:.2f} s' for side, t in zip(SIDES, last.violated_time, strict=True) if t > 0
+        )
+        lines.append(
+            f'monitor: {["OK", "WARN", "ERROR"][last.level]}: {last.message}; '
+            f'{last.samples} samples, {last.unknown_samples} unknown; '
+            f'beyond the envelope: {beyond or "never"}'
+        )
+    t = recording.joint_times
+    period = float(np.median(np.diff(t)))
+    inner = t[0] + times(t[-1] - t[0], period, start=0.0)
+    motion = seat_motion(winx.geometry, sampled_jets(t, recording.driven, inner), inner)
+    lines.append(ride_report(motion, winx.inertia.gravity).summary())
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ride graph; the exit code of the first node that failed, else 0."""
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument('--ride', default=default_ride(), help='winx_ride.json (geometry, masses)')
+    parser.add_argument('--params', default='', help='profile parameters, JSON in SI')
+    parser.add_argument('--trajectory', default='', help='sampled driven coordinates, CSV')
+    parser.add_argument('--duration', type=float, default=30.0, help='s (default 30)')
+    parser.add_argument('--period', type=float, default=0.01, help='sample period, s')
+    parser.add_argument(
+        '--envelope', choices=('eager2016', 'source'), default='eager2016', help='limits'
+    )
+    add_stream_arguments(parser, rate_help='1 real time, 0 as fast as the monitor takes it')
+    args = parse_stream_arguments(parser, argv)
+    if args.params and args.trajectory:
+        parser.error('--params and --trajectory: give one')
+    if args.duration <= 0 or args.period <= 0:
+        parser.error('--duration and --period must be positive')
+    if args.record and Path(args.record).exists():
+        parser.error(f'--record {args.record}: exists already (a recording is never overwritten)')
+    # at rate 0 samples come in bursts: the watchdog allows a second of silence
+    stale = 3.0 if args.rate > 0 else max(3.0, 1.0 / args.period)
+    code = run_stream_graph(
+        args,
+        module='ride_replay',
+        parameters={
+            'ride': args.ride,
+            'params': args.params,
+            'trajectory': args.trajectory,
+            'duration': args.duration,
+            'period': args.period,
+            'wait_for_subscribers': 2 if args.record else 1,
+            'wait_topics': ['/ride/seat_accel=2' if args.record else '/ride/seat_accel'],
+        },
+        status_topic='/ride/replay_status',
+        recorder={
+            'topics': [*RIDE_TOPICS, *DERIVED, '/ride/replay_status'],
+            'finish_derived': ['/ride/safety=/ride/seat_accel'],
+        },
+        nodes={
+            'ride_safety': {
+                'period': args.period,
+                'envelope': args.envelope,
+                'stale_periods': stale,
+            }
+        },
+    )
+    if code == 0 and args.record:
+        try:
+            print(summary(Path(args.record), Path(args.ride)))
+        except KinestreamError as err:  # the recording is complete: only the summary failed
+            print(f'ride: summary: {err}', file=sys.stderr)
+            return 1
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

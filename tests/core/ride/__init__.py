@@ -1,0 +1,1 @@
+"""Tests of kinestream.core.ride (a package, so its module names stay unique)."""
