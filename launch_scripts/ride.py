@@ -75,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--ride', default=default_ride(), help='winx_ride.json (geometry, masses)')
     parser.add_argument('--params', default='', help='profile parameters, JSON in SI')
-    parser.add_argument('--trajectory', default='', help='sampled driven coordinates, CSV')
+    parser.add_argument(
+        '--trajectory', default='', help='sampled driven coordinates: CSV, or a ride bag'
+    )
     parser.add_argument('--duration', type=float, default=30.0, help='s (default 30)')
     parser.add_argument('--period', type=float, default=0.01, help='sample period, s')
     parser.add_argument(

@@ -5,7 +5,8 @@ and published sample by sample on its own timeline (t = 0 at the start).
 
 Parameters: ``ride`` (the ride description, ``winx_ride.json``), ``params``
 (a JSON file of profile parameters in SI; the source's optimum when empty),
-``trajectory`` (a CSV of sampled driven coordinates instead), ``duration``
+``trajectory`` (sampled driven coordinates instead: a CSV file, or a ride
+recording's bag directory), ``duration``
 (s, 30 by default), ``period`` (sample period, s, 0.01 by default), and the
 stream's ``rate``, ``loop``, ``first_frame``, ``last_frame``, ``start_paused``,
 ``wait_for_subscribers``, ``wait_topics``, ``wait_timeout``, ``exit_on_finish``.

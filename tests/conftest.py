@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import os
 import random
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -49,6 +51,17 @@ def csv_table(path: Path) -> tuple[list[str], np.ndarray]:
     with path.open() as stream:
         rows = list(csv.reader(stream))
     return rows[0], np.array(rows[1:], dtype=np.float64)
+
+
+def run_script(script: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    """Run ``launch_scripts/<script>`` as a user does; its exit code and output."""
+    return subprocess.run(
+        [sys.executable, str(Path(__file__).parents[1] / 'launch_scripts' / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
 
 
 def wait_for(condition: Callable[[], bool], timeout: float, what: str, poll: float = 0.005) -> None:

@@ -42,6 +42,15 @@ BODIES = ('column', 'cylinder', 'rod', 'arm', 'rotor', 'seat')
 PROFILE_PARAMETERS = ('alpha_s', 'omega_s', 'omega_1', 'omega_5', 'omega_6')
 
 
+def _check_finite(record: Geometry | Profile, what: str) -> None:
+    """Raise RideError naming the first field of ``record`` that is not a finite number."""
+    for item in fields(record):
+        value = getattr(record, item.name)
+        if not math.isfinite(value):
+            msg = f'{what}: {item.name} = {value} is not finite'
+            raise RideError(msg)
+
+
 @dataclass(frozen=True, slots=True)
 class Geometry:
     """Lengths (m) and fixed angles (rad) of the WINX mechanism."""
@@ -60,11 +69,9 @@ class Geometry:
     phi2: float
 
     def __post_init__(self) -> None:
+        _check_finite(self, 'WINX geometry')
         for item in fields(self):
             value = getattr(self, item.name)
-            if not math.isfinite(value):
-                msg = f'WINX geometry: {item.name} = {value} is not finite'
-                raise RideError(msg)
             if item.name.startswith('L') and value <= 0:
                 msg = f'WINX geometry: {item.name} = {value} m must be positive'
                 raise RideError(msg)
@@ -122,11 +129,7 @@ class Profile:
     alpha_6: float = math.pi / 4
 
     def __post_init__(self) -> None:
-        for item in fields(self):
-            value = getattr(self, item.name)
-            if not math.isfinite(value):
-                msg = f'ride profile: {item.name} = {value} is not finite'
-                raise RideError(msg)
+        _check_finite(self, 'ride profile')
         if self.alpha_s < 0:
             msg = f'ride profile: alpha_s = {self.alpha_s} m must not be negative'
             raise RideError(msg)

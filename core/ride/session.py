@@ -8,7 +8,8 @@ Profile parameters come from a JSON object in SI units, every key optional
 
 alpha_s in m, alpha_6 in rad, the omegas in rad/s. A sampled trajectory is a
 CSV of time, theta1, s (or s_cm), theta5, theta6
-(:func:`kinestream.core.ride.profiles.read_trajectory`).
+(:func:`kinestream.core.ride.profiles.read_trajectory`), or a ride recording
+(a bag directory: its ``/ride/joint_states``, :mod:`kinestream.core.ride.recording`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from kinestream.core.ride.dynamics import inverse_dynamics
 from kinestream.core.ride.multibody import ride_model
 from kinestream.core.ride.parameters import Profile
 from kinestream.core.ride.profiles import profile_jets, read_trajectory, sampled_jets, times
+from kinestream.core.ride.recording import read_ride
 from kinestream.core.ride.seat import STANDARD_GRAVITY, seat_motion
 
 if TYPE_CHECKING:
@@ -129,15 +131,21 @@ def ride_stream(
         duration: s (ignored beyond a trajectory's last sample).
         period: sample period, s.
         profile: profile parameters (the source's optimum without either).
-        trajectory: a CSV of sampled driven coordinates instead of a profile.
+        trajectory: sampled driven coordinates instead of a profile: a CSV
+            file, or a ride recording's directory.
 
     Raises:
         RideError: bad duration or period, a bad trajectory file, or a motion
             that reaches the loop's singularity.
+        BagError: a recording that cannot be read or holds no ride.
 
     """
     if trajectory is not None:
-        samples_t, samples = read_trajectory(trajectory)
+        if trajectory.is_dir():
+            recording = read_ride(trajectory)
+            samples_t, samples = recording.joint_times, recording.driven
+        else:
+            samples_t, samples = read_trajectory(trajectory)
         end = min(duration, samples_t[-1] - samples_t[0])
         t = samples_t[0] + times(end, period, start=0.0)
         driven = sampled_jets(samples_t, samples, t)

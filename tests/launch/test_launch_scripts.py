@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import run_script as launch
 from conftest import wait_for
 from expected import check_bag_against_c3d
 from mcap.reader import make_reader
@@ -23,16 +24,6 @@ from kinestream.launch.processes import NodeProcesses
 
 ROOT = Path(__file__).parents[2]
 TIMEOUT = 120  # s
-
-
-def launch(script: str, *args: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, str(ROOT / 'launch_scripts' / script), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
 
 
 @pytest.fixture(scope='module')

@@ -3,29 +3,26 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from conftest import run_script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.seat import STANDARD_GRAVITY
 
-ROOT = Path(__file__).parents[2]
-TIMEOUT = 120  # s
+if TYPE_CHECKING:
+    import subprocess
+    from pathlib import Path
 
 
-def ride(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, str(ROOT / 'launch_scripts' / 'ride.py'), *args],
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT,
-        check=False,
-    )
+def ride(data: Path, *args: str, record: Path | None = None) -> subprocess.CompletedProcess[str]:
+    """ride.py on the shared WINX description at rate 0 (recording into ``record``)."""
+    recording = ['--record', str(record)] if record is not None else []
+    ride_file = str(data / 'winx' / 'winx_ride.json')
+    return run_script('ride.py', '--ride', ride_file, '--rate', '0', *recording, *args)
 
 
 def decoded(bag: Path, topic: str) -> list:
@@ -40,17 +37,7 @@ def decoded(bag: Path, topic: str) -> list:
 
 def test_ride_records_and_summarises(tmp_path: Path, data: Path) -> None:
     bag = tmp_path / 'bag'
-    result = ride(
-        '--ride',
-        str(data / 'winx' / 'winx_ride.json'),
-        '--duration',
-        '6',
-        '--rate',
-        '0',
-        '--record',
-        str(bag),
-        '--summary',
-    )
+    result = ride(data, '--duration', '6', '--summary', record=bag)
     assert result.returncode == 0, result.stderr
     assert 'ride safety: UNSAFE over 6.0 s at 100 Hz' in result.stdout
     assert 'monitor: ERROR' in result.stdout
@@ -63,6 +50,16 @@ def test_ride_records_and_summarises(tmp_path: Path, data: Path) -> None:
     online = np.array([v.side_violated for v in verdicts])
     np.testing.assert_array_equal(online, offline.violated)
     assert decoded(bag, '/diagnostics')
+    # the recording replayed as a sampled trajectory: the same ride again, within the spline's error
+    again = tmp_path / 'again'
+    result = ride(data, '--trajectory', str(bag), record=again)
+    assert result.returncode == 0, result.stderr
+    replayed = decoded(again, '/ride/seat_accel')
+    assert len(replayed) == len(accels)
+    force_again = np.array(
+        [[a.accel.linear.x, a.accel.linear.y, a.accel.linear.z] for a in replayed]
+    )
+    np.testing.assert_allclose(force_again[10:-10], force[10:-10], atol=0.05)  # m/s^2 of ~50
 
 
 def test_ride_params_safe_profile(tmp_path: Path, data: Path) -> None:
@@ -80,18 +77,7 @@ def test_ride_params_safe_profile(tmp_path: Path, data: Path) -> None:
         )
     )
     bag = tmp_path / 'bag'
-    result = ride(
-        '--ride',
-        str(data / 'winx' / 'winx_ride.json'),
-        '--params',
-        str(params),
-        '--duration',
-        '10',
-        '--rate',
-        '0',
-        '--record',
-        str(bag),
-    )
+    result = ride(data, '--params', str(params), '--duration', '10', record=bag)
     assert result.returncode == 0, result.stderr
     assert 'ride safety: SAFE over 10.0 s' in result.stdout
     verdicts = decoded(bag, '/ride/safety')
@@ -101,16 +87,7 @@ def test_ride_params_safe_profile(tmp_path: Path, data: Path) -> None:
 def test_ride_singular_profile_fails_clearly(tmp_path: Path, data: Path) -> None:
     params = tmp_path / 'far.json'
     params.write_text('{"alpha_s": 0.45}')
-    result = ride(
-        '--ride',
-        str(data / 'winx' / 'winx_ride.json'),
-        '--params',
-        str(params),
-        '--rate',
-        '0',
-        '--record',
-        str(tmp_path / 'bag'),
-    )
+    result = ride(data, '--params', str(params), record=tmp_path / 'bag')
     assert result.returncode == 1
     assert 'singularity' in result.stderr
     assert 'refusing the trajectory' in result.stderr
@@ -119,6 +96,6 @@ def test_ride_singular_profile_fails_clearly(tmp_path: Path, data: Path) -> None
 def test_ride_unknown_parameter_is_named(tmp_path: Path, data: Path) -> None:
     params = tmp_path / 'typo.json'
     params.write_text('{"omega_2": 1.0}')
-    result = ride('--ride', str(data / 'winx' / 'winx_ride.json'), '--params', str(params))
+    result = ride(data, '--params', str(params))
     assert result.returncode == 1
     assert 'omega_2' in result.stderr
