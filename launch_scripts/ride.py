@@ -102,8 +102,13 @@ def main(argv: list[str] | None = None) -> int:
             'trajectory': args.trajectory,
             'duration': args.duration,
             'period': args.period,
-            'wait_for_subscribers': 2 if args.record else 1,
-            'wait_topics': ['/ride/seat_accel=2' if args.record else '/ride/seat_accel'],
+            # the monitor (and the recorder) on every topic before the first sample
+            'wait_for_subscribers': 1,
+            'wait_topics': (
+                ['/ride/seat_accel=2', '/ride/joint_states', '/ride/seat_pose']
+                if args.record
+                else ['/ride/seat_accel']
+            ),
         },
         status_topic='/ride/replay_status',
         recorder={

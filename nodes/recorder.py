@@ -23,6 +23,9 @@ Parameters
     finish_derived: ['derived=source', ...]: topics computed from a replayed one
         (one message per source message, or K fewer with ``source-K``) that
         must also be complete, e.g. '/dynamics/joint_torques=/kinematics/joint_kinematics'.
+        Without K, the derived topic must also have reached the source's latest
+        header stamp: it may carry more messages than its source (a watchdog's
+        verdicts among them), so its count alone does not say it is complete.
 
 Subscriptions are raw (no deserialisation), reliable when every publisher is,
 KEEP_ALL; the offered QoS and type hash of the publishers go to the metadata.
@@ -101,6 +104,7 @@ class Recorder(Node):
         self._last_stamp: int | None = None
         self._held: list[tuple[str, bytes]] = []
         self.counts: dict[str, int] = {}
+        self._latest: dict[str, int] = {}  # latest header stamp of each stamped topic, ns
         self._skipped: set[str] = set()
         self._target: dict[str, int] | None = None
         self._derived: dict[str, tuple[str, int]] = {}
@@ -187,6 +191,7 @@ class Recorder(Node):
                     return
                 if stamped:
                     self._last_stamp = header_stamp_ns(data)
+                    self._latest[topic] = max(self._latest.get(topic, 0), self._last_stamp)
                     # headerless messages that came before any stamp take the first one
                     for held_topic, held in self._held:
                         self._writer.write(held_topic, held, log_time=self._last_stamp)
@@ -225,6 +230,10 @@ class Recorder(Node):
         with self._lock:
             reached = all(
                 self.counts.get(t, -1) >= n for t, n in target.items() if self._records(t)
+            ) and all(
+                self._latest.get(derived, -1) >= self._latest.get(source, -1)
+                for derived, (source, fewer) in self._derived.items()
+                if not fewer and self._records(derived) and derived in target
             )
         if reached and not self.done.is_set():
             self.get_logger().info(f'{self.output}: every message of the replay recorded')

@@ -199,30 +199,34 @@ class Verdict:
 def _extents(signal: FloatArray, reach: int) -> tuple[IntArray, IntArray]:
     """First and last index (6, N) of the run around each sample at or above its value.
 
-    The first index goes back at most ``reach`` - 1 samples (an exposure
-    that long is already the longest that matters), the last one to the
-    run's end. Binary lifting over a sparse table of range minima: about
-    log2(N) vectorised steps per direction.
+    Each side of the run is followed for at least ``reach`` - 1 samples and
+    then cut: an exposure of ``reach`` samples is the longest that matters,
+    and a violation later in a longer run is also found from the samples near
+    it (whose own runs reach it). Binary lifting over a sparse table of range
+    minima, padded with -inf on both ends: log2(reach) vectorised steps.
     """
     sides, count = signal.shape
-    tables = [signal]
-    while 2 ** len(tables) <= count:
-        half = 2 ** (len(tables) - 1)
-        tables.append(np.minimum(tables[-1][:, :-half], tables[-1][:, half:]))
-    rows = np.arange(sides)[:, None]
-    first = np.broadcast_to(np.arange(count), signal.shape).copy()
+    levels = max(1, int(np.ceil(np.log2(max(reach, 2)))))  # sizes 1 .. 2^(levels - 1)
+    pad = 2**levels
+    width = count + 2 * pad
+    table = np.full((sides, width), -np.inf)
+    table[:, pad : pad + count] = signal
+    tables = [table.ravel()]
+    for level in range(1, levels):
+        half, previous = 2 ** (level - 1), tables[-1].reshape(sides, width)
+        table = np.full((sides, width), -np.inf)
+        table[:, :-half] = np.minimum(previous[:, :-half], previous[:, half:])
+        tables.append(table.ravel())
+    base = (np.arange(sides) * width)[:, None]
+    first = base + pad + np.arange(count)  # flat indices into the padded tables
     last = first.copy()
-    for level in range(len(tables) - 1, -1, -1):
-        size, table = 2**level, tables[level]  # table[:, i] = min(signal[:, i : i + size])
-        width = table.shape[1]
-        if size < reach:
-            start = first - size  # block [first - size, first)
-            block = table[rows, np.clip(start, 0, width - 1)]
-            first = np.where((start >= 0) & (block >= signal), start, first)
+    for level in range(levels - 1, -1, -1):
+        size, flat = 2**level, tables[level]  # flat[i] = min(signal[i : i + size]), padded
+        start = first - size  # block [first - size, first)
+        first = np.where(flat[start] >= signal, start, first)
         start = last + 1  # block [last + 1, last + 1 + size)
-        block = table[rows, np.clip(start, 0, width - 1)]
-        last = np.where((start + size <= count) & (block >= signal), last + size, last)
-    return first, last
+        last = np.where(flat[start] >= signal, last + size, last)
+    return first - base - pad, last - base - pad
 
 
 def evaluate(envelope: Envelope, force: FloatArray, period: float) -> Verdict:

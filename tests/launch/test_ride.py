@@ -42,8 +42,11 @@ def test_ride_records_and_summarises(tmp_path: Path, data: Path) -> None:
     assert 'ride safety: UNSAFE over 6.0 s at 100 Hz' in result.stdout
     assert 'monitor: ERROR' in result.stdout
     accels = decoded(bag, '/ride/seat_accel')
-    verdicts = decoded(bag, '/ride/safety')
+    # one verdict per sample, the last one included (the watchdog may add stale ones, before
+    # the first sample: the recorder waits for the last sample's stamp, not for a count)
+    verdicts = [v for v in decoded(bag, '/ride/safety') if not v.stale]
     assert len(accels) == len(verdicts) == 601
+    assert verdicts[-1].samples == 601
     force = np.array([[a.accel.linear.x, a.accel.linear.y, a.accel.linear.z] for a in accels])
     offline = evaluate(EAGER_2016, force / STANDARD_GRAVITY, 0.01)
     np.testing.assert_allclose(verdicts[-1].violated_time, offline.violated_seconds, atol=1e-9)
