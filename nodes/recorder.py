@@ -44,10 +44,11 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from kinestream.core.bag.msgdefs import has_leading_header, message_definition
+from kinestream.core.bag.msgdefs import has_leading_header
 from kinestream.core.bag.topics import TopicInfo, header_stamp_ns
 from kinestream.core.bag.writer import BagWriter
 from kinestream.core.errors import KinestreamError
+from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos import qos_to_dict, recording_qos
 from kinestream.nodes.spin import run_node
@@ -58,7 +59,6 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
 LOG_TIMES = ('header', 'receive')
-DEFAULT_EXCLUDE = ['/rosout', '/parameter_events']
 
 
 class Recorder(Node):
@@ -70,7 +70,7 @@ class Recorder(Node):
         topics: list[str] = (
             self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
         )
-        exclude: list[str] = self.declare_parameter('exclude', DEFAULT_EXCLUDE).value or []
+        exclude: list[str] = self.declare_parameter('exclude', list(DEFAULT_EXCLUDE)).value or []
         self._compression = str(self.declare_parameter('compression', 'zstd').value)
         self._chunk_size = int(self.declare_parameter('chunk_size', 1 << 20).value)
         self._max_size = int(self.declare_parameter('max_bag_size', 0).value)
@@ -97,15 +97,19 @@ class Recorder(Node):
         if self._log_time not in LOG_TIMES:
             msg = f'parameter log_time: {self._log_time!r}, expected one of {", ".join(LOG_TIMES)}'
             raise KinestreamError(msg)
-        self._wanted = {self.resolve_topic_name(t) for t in topics}
-        self._exclude = {self.resolve_topic_name(t) for t in exclude}
+        self._discovery = TopicDiscovery(
+            self,
+            wanted=topics,
+            exclude={self.resolve_topic_name(t) for t in exclude},
+            take=self._subscribe,
+            what='recorded',
+        )
         self._writer: BagWriter | None = None
         self._lock = threading.Lock()
         self._last_stamp: int | None = None
         self._held: list[tuple[str, bytes]] = []
         self.counts: dict[str, int] = {}
         self._latest: dict[str, int] = {}  # latest header stamp of each stamped topic, ns
-        self._skipped: set[str] = set()
         self._target: dict[str, int] | None = None
         self._derived: dict[str, tuple[str, int]] = {}
         for entry in derived:
@@ -128,30 +132,7 @@ class Recorder(Node):
 
     def discover(self) -> None:
         """Subscribe to the topics to record that have appeared since the last look."""
-        for name, types in self.get_topic_names_and_types():
-            if name in self.counts or name in self._skipped or not self._records(name):
-                continue
-            publishers = self.get_publishers_info_by_topic(name)
-            if not publishers:
-                continue
-            if len(types) != 1:
-                self._skip(name, f'published with several types {types}')
-                continue
-            try:
-                message_definition(types[0])
-                message_class(types[0])
-                self._subscribe(name, types[0], publishers)
-            except KinestreamError as err:
-                self._skip(name, str(err))
-
-    def _records(self, name: str) -> bool:
-        if self._wanted:
-            return name in self._wanted
-        return name not in self._exclude
-
-    def _skip(self, name: str, reason: str) -> None:
-        self._skipped.add(name)
-        self.get_logger().error(f'{name}: not recorded: {reason}')
+        self._discovery.discover()
 
     def _subscribe(self, name: str, type_name: str, publishers: list[Any]) -> None:
         offered = [p.qos_profile for p in publishers]
@@ -229,11 +210,11 @@ class Recorder(Node):
         target = self._target or {}
         with self._lock:
             reached = all(
-                self.counts.get(t, -1) >= n for t, n in target.items() if self._records(t)
+                self.counts.get(t, -1) >= n for t, n in target.items() if self._discovery.selects(t)
             ) and all(
                 self._latest.get(derived, -1) >= self._latest.get(source, -1)
                 for derived, (source, fewer) in self._derived.items()
-                if not fewer and self._records(derived) and derived in target
+                if not fewer and self._discovery.selects(derived) and derived in target
             )
         if reached and not self.done.is_set():
             self.get_logger().info(f'{self.output}: every message of the replay recorded')
@@ -249,7 +230,7 @@ class Recorder(Node):
             missing = {
                 t: f'{self.counts.get(t, 0)}/{n}'
                 for t, n in target.items()
-                if self._records(t) and self.counts.get(t, 0) < n
+                if self._discovery.selects(t) and self.counts.get(t, 0) < n
             }
         self.get_logger().error(
             f'{self.output}: incomplete {self._finish_timeout} s after the end: {missing}'
