@@ -165,6 +165,18 @@ def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
     )
     parser.add_argument('--summary', action='store_true', help='print what was recorded')
     parser.add_argument(
+        '--foxglove',
+        type=int,
+        nargs='?',
+        const=8765,
+        default=0,
+        metavar='PORT',
+        help='serve every topic live to Foxglove on ws://HOST:PORT (8765; layouts/*.json)',
+    )
+    parser.add_argument(
+        '--foxglove-host', default='127.0.0.1', help='the Foxglove server address (this host)'
+    )
+    parser.add_argument(
         '--discovery-range',
         choices=DISCOVERY_RANGES,
         default=None,
@@ -218,6 +230,12 @@ def run_stream_graph(
                 )
             for name, node_parameters in (nodes or {}).items():
                 graph.start(name, name, node_parameters)
+            if args.foxglove:
+                graph.start(
+                    'foxglove_bridge',
+                    'foxglove_bridge',
+                    {'host': args.foxglove_host, 'port': args.foxglove},
+                )
             graph.start(module, module, streamer)
             code = graph.finish(main='recorder' if args.record else module)
         except KeyboardInterrupt:

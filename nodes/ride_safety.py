@@ -116,6 +116,7 @@ class RideSafetyNode(Node):
 
     def _message(self, status: Status, force: np.ndarray) -> RideSafety:
         worst = int(np.nanargmin(np.where(np.isnan(status.margin), np.inf, status.margin)))
+        allowed = status.level_g + status.margin  # each side's allowed level, positive g
         return RideSafety(
             header=header(0.0 if np.isnan(status.stamp) else status.stamp, 'passenger'),
             level=int(status.level),
@@ -127,6 +128,8 @@ class RideSafetyNode(Node):
             exposure_level=status.level_g.tolist(),
             exposure_duration=status.exposure.tolist(),
             side_violated=status.violated.tolist(),
+            envelope_upper=allowed[:3].tolist(),
+            envelope_lower=(-allowed[3:]).tolist(),
             violation=bool(status.violated.any()),
             worst_margin=float(status.margin[worst]),
             worst_side=SIDES[worst],

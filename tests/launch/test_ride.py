@@ -3,19 +3,27 @@
 from __future__ import annotations
 
 import json
+import signal
+import socket
+import struct
+import sys
+import time
+from pathlib import Path
+from subprocess import PIPE, Popen
 from typing import TYPE_CHECKING
 
 import numpy as np
 from conftest import run_script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from websockets.sync.client import connect
 
+from kinestream.core.cdr import deserialize
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.seat import STANDARD_GRAVITY
 
 if TYPE_CHECKING:
     import subprocess
-    from pathlib import Path
 
 
 def ride(data: Path, *args: str, record: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -102,3 +110,48 @@ def test_ride_unknown_parameter_is_named(tmp_path: Path, data: Path) -> None:
     result = ride(data, '--params', str(params))
     assert result.returncode == 1
     assert 'omega_2' in result.stderr
+
+
+def test_ride_live_in_foxglove(data: Path) -> None:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        port = probe.getsockname()[1]
+    script = Path(__file__).parents[2] / 'launch_scripts' / 'ride.py'
+    ride_file = str(data / 'winx' / 'winx_ride.json')
+    process = Popen(
+        [sys.executable, str(script), '--ride', ride_file, '--loop', '--foxglove', str(port)],
+        stdout=PIPE,
+        stderr=PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                ws = connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.sdk.v1'])
+                break
+            except OSError:
+                if time.monotonic() > deadline or process.poll() is not None:
+                    raise
+                time.sleep(0.2)
+        with ws:
+            channel = None
+            while channel is None:
+                message = ws.recv(timeout=30)
+                if isinstance(message, str) and json.loads(message).get('op') == 'advertise':
+                    for advertised in json.loads(message)['channels']:
+                        if advertised['topic'] == '/ride/safety':
+                            channel = advertised
+            subscription = {'id': 1, 'channelId': channel['id']}
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [subscription]}))
+            while True:
+                frame = ws.recv(timeout=30)
+                if isinstance(frame, bytes) and frame[0] == 1:
+                    assert struct.unpack_from('<I', frame, 1)[0] == 1
+                    verdict = deserialize(bytes(frame[13:]), channel['schemaName'])
+                    assert verdict.level in {0, 1, 2}
+                    break
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=30)
+    assert process.returncode == 130

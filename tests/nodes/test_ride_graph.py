@@ -115,6 +115,9 @@ def test_ride_graph_publishes_the_core_verdict(ros_context, data: Path) -> None:
         np.testing.assert_array_equal(verdict.side_margin, status.margin)
         np.testing.assert_array_equal(verdict.side_violated, status.violated)
         np.testing.assert_array_equal(verdict.violated_time, status.violated_seconds)
+        allowed = status.level_g + status.margin
+        np.testing.assert_array_equal(verdict.envelope_upper, allowed[:3])
+        np.testing.assert_array_equal(verdict.envelope_lower, -allowed[3:])
     assert any(v.violation for v in verdicts)  # the source's optimum is beyond the envelope
     levels = {d.status[0].level for d in collector.of('/diagnostics')}
     assert bytes([2]) in levels

@@ -30,6 +30,11 @@ float64[6] side_margin
 float64[6] exposure_level
 float64[6] exposure_duration
 bool[6] side_violated
+# The envelope as it stands now for each axis, g: the level allowed for the
+# exposure that sets each side's margin (upper: x+, y+, z+; lower: x-, y-,
+# z-, negative). The sample is judged against these lines; NaN before any.
+float64[3] envelope_upper
+float64[3] envelope_lower
 # Any side beyond the envelope now.
 bool violation
 # The worst side's margin and exposure.
