@@ -77,6 +77,38 @@ def report(
     )
 
 
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that name the model (for the muscle groups) and the capture (for its EMG)."""
+    parser.add_argument('--model', default='', help='.osim model, or custom (for the groups)')
+    parser.add_argument('--height', type=float, default=0.0, help='custom: subject height, m')
+    parser.add_argument('--tables', default=str(DATA / 'custom'), help='CusToM tables folder')
+    parser.add_argument('--calibration', default='', help='custom: calibration file')
+    parser.add_argument('--c3d', type=Path, default=None, help='the capture, for its EMG')
+
+
+def model_paths(args: argparse.Namespace) -> MusclePaths | None:
+    """The muscles of ``--model`` (None without one); the model's mass plays no part."""
+    if not args.model:
+        return None
+    return load_paths(
+        args.model,
+        tables=args.tables if args.model == CUSTOM else None,
+        height=args.height,
+        mass=1.0,
+        calibration=args.calibration or None,
+    )
+
+
+def print_comparisons(comparisons: list[EmgComparison]) -> None:
+    """One line per EMG channel: its correlation with the predicted activation."""
+    for comparison in comparisons:
+        muscles = len(comparison.match.muscles)
+        print(
+            f'EMG {comparison.match.label}: r = {comparison.correlation:.2f} '
+            f'with the predicted activation of {muscles} muscle(s)'
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write the report; 1 with the reason on a bad input."""
     parser = argparse.ArgumentParser(
@@ -84,33 +116,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--bag', required=True, type=Path, help='a recording with /muscles/forces')
     parser.add_argument('--out', required=True, type=Path, help='the PNG to write (must not exist)')
-    parser.add_argument('--model', default='', help='.osim model, or custom (for the groups)')
-    parser.add_argument('--height', type=float, default=0.0, help='custom: subject height, m')
-    parser.add_argument('--tables', default=str(DATA / 'custom'), help='CusToM tables folder')
-    parser.add_argument('--calibration', default='', help='custom: calibration file')
-    parser.add_argument('--c3d', type=Path, default=None, help='the capture, for its EMG')
+    add_model_arguments(parser)
     args = parser.parse_args(argv)
     try:
-        paths = None
-        if args.model:  # for the groups: the model's mass plays no part
-            paths = load_paths(
-                args.model,
-                tables=args.tables if args.model == CUSTOM else None,
-                height=args.height,
-                mass=1.0,
-                calibration=args.calibration or None,
-            )
-        comparisons = report(args.bag, args.out, paths=paths, c3d=args.c3d)
+        comparisons = report(args.bag, args.out, paths=model_paths(args), c3d=args.c3d)
     except (KinestreamError, OSError) as err:
         print(f'muscle_report: {err}', file=sys.stderr)
         return 1
     print(f'report: {args.out}')
-    for comparison in comparisons:
-        muscles = len(comparison.match.muscles)
-        print(
-            f'EMG {comparison.match.label}: r = {comparison.correlation:.2f} '
-            f'with the predicted activation of {muscles} muscle(s)'
-        )
+    print_comparisons(comparisons)
     return 0
 
 

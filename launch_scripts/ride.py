@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Run the WINX ride: replay a profile (or a sampled trajectory), judge its seat accelerations.
 
-    ride.py [--ride JSON] [--params JSON | --trajectory CSV] [--duration S] [--period P]
-            [--rate R] [--record DIR] [--summary]
+    ride.py [--ride JSON] [--params|--profile JSON | --trajectory CSV|BAG] [--duration S]
+            [--period P]
+            [--rate R] [--record DIR] [--summary] [--foxglove [PORT]]
 
 Starts the ride replay and the safety monitor (and a recorder with
 --record). With --record, exits once every sample's verdict is recorded,
@@ -74,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
     parser.add_argument('--ride', default=default_ride(), help='winx_ride.json (geometry, masses)')
-    parser.add_argument('--params', default='', help='profile parameters, JSON in SI')
+    parser.add_argument(
+        '--params', '--profile', dest='params', default='', help='profile parameters, JSON in SI'
+    )
     parser.add_argument(
         '--trajectory', default='', help='sampled driven coordinates: CSV, or a ride bag'
     )

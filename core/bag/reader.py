@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from kinestream.core.bag.metadata import read_metadata
 from kinestream.core.bag.topics import QOS_DURATIONS, TopicInfo
@@ -99,6 +100,29 @@ def read_messages(
                 reader = make_reader(stream)
                 for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
                     yield RawMessage(channel.topic, message.log_time, message.data)
+        except (OSError, McapError) as err:
+            msg = f'{file}: cannot read MCAP file: {err}'
+            raise BagError(msg) from err
+
+
+def read_decoded(
+    bag: Path | str, *, topics: Collection[str] | None = None
+) -> Iterator[tuple[str, int, Any]]:
+    """(topic, log time ns, message) of every message, decoded with the bag's own schemas.
+
+    The definitions recorded with the messages decode them, so a bag made
+    with an older version of a message type still reads (its fields are the
+    ones it was recorded with).
+    """
+    info = bag_info(bag)
+    for file in info.files:
+        try:
+            with file.open('rb') as stream:
+                reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+                for _, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=topics, log_time_order=True
+                ):
+                    yield channel.topic, message.log_time, decoded
         except (OSError, McapError) as err:
             msg = f'{file}: cannot read MCAP file: {err}'
             raise BagError(msg) from err
