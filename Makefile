@@ -12,7 +12,7 @@ MSG_SOURCES := $(wildcard msgs/*/CMakeLists.txt msgs/*/package.xml msgs/*/msg/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export KINESTREAM_DATA := $(DATA)
 
-.PHONY: all setup demo test bench lint clean
+.PHONY: all setup demo test bench lint clean chromium
 
 all: test
 
@@ -51,7 +51,12 @@ demo: setup
 	$(PY) launch_scripts/ride.py --ride $(DATA)/winx/winx_ride.json --duration 30 --rate 0 \
 		--record $(DEMO_DIR)/winx_$$(date +%Y%m%d_%H%M%S) --summary
 
-test: setup
+# the dashboard's test drives Debian's chromium, headless
+chromium:
+	command -v chromium >/dev/null || { apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+
+test: setup chromium
 	$(PY) -m pytest -q tests
 
 # OpenSim, for the benchmarks' reference column only, in a venv of its own (optional:

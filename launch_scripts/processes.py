@@ -177,6 +177,15 @@ def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
         '--foxglove-host', default='127.0.0.1', help='the Foxglove server address (this host)'
     )
     parser.add_argument(
+        '--dashboard',
+        type=int,
+        nargs='?',
+        const=8080,
+        default=0,
+        metavar='PORT',
+        help='live plots in any browser on http://127.0.0.1:PORT/ (8080)',
+    )
+    parser.add_argument(
         '--discovery-range',
         choices=DISCOVERY_RANGES,
         default=None,
@@ -230,6 +239,8 @@ def run_stream_graph(
                 )
             for name, node_parameters in (nodes or {}).items():
                 graph.start(name, name, node_parameters)
+            if args.dashboard:
+                graph.start('dashboard', 'dashboard', {'port': args.dashboard})
             if args.foxglove:
                 graph.start(
                     'foxglove_bridge',

@@ -136,6 +136,10 @@ class SafetyMonitor:
         period: the stream's sample period, s.
         warn_margin: WARN when a margin is below this, g.
         stale_periods: the watchdog's limit, in periods without a sample.
+        restart_after: a stamp this much earlier than the last one (s) starts a
+            new run (a replay looping, a graph started again): the history is
+            forgotten and the counts start again; a smaller step back is a
+            rejected sample.
 
     Raises:
         RideError: a period, margin or watchdog limit that is not positive.
@@ -149,6 +153,7 @@ class SafetyMonitor:
         period: float,
         warn_margin: float = 0.5,
         stale_periods: float = 3.0,
+        restart_after: float = 1.0,
     ) -> None:
         for name, value in (('period', period), ('stale_periods', stale_periods)):
             if not (np.isfinite(value) and value > 0):
@@ -163,13 +168,20 @@ class SafetyMonitor:
         self.stale_periods = float(stale_periods)
         self._allowed = allowed_by_samples(envelope, self.period)  # (6, W + 1)
         self._window = self._allowed.shape[1] - 1
+        self.restart_after = float(restart_after)
+        self.runs = 0
+        self._start_run()
+        self._status = self._idle()
+
+    def _start_run(self) -> None:
+        """Forget the stream: the next sample starts a new run (a new ride)."""
         self._queues = [_Queue(self._window) for _ in SIDES]
         self._origin: float | None = None
         self._last = -1  # index of the last sample placed
         self._stamp = np.nan
         self._violated_samples = np.zeros(len(SIDES), dtype=np.int64)
         self._unknown = self._rejected = 0
-        self._status = self._idle()
+        self.runs += 1
 
     @property
     def status(self) -> Status:
@@ -179,6 +191,8 @@ class SafetyMonitor:
     def update(self, stamp: float, force: FloatArray) -> Status:
         """Take one sample: ``force`` (3,) in g on the passenger axes at ``stamp`` s."""
         force = np.asarray(force, dtype=np.float64).reshape(len(AXES))
+        if np.isfinite(stamp) and stamp < self._stamp - self.restart_after:
+            self._start_run()
         if self._origin is None:
             self._origin = float(stamp)
         index = round((float(stamp) - self._origin) / self.period)

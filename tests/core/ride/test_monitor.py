@@ -77,3 +77,17 @@ def test_monitor_memory_is_bounded() -> None:
 def test_monitor_refuses_bad_options(options: dict) -> None:
     with pytest.raises(RideError, match='must be positive'):
         SafetyMonitor(EAGER_2016, **options)
+
+
+def test_monitor_starts_a_new_run_when_stamps_go_back() -> None:
+    monitor = SafetyMonitor(EAGER_2016, period=PERIOD, restart_after=1.0)
+    for k in range(300):
+        monitor.update(k * PERIOD, np.array([0.0, 0.0, 5.7]))  # 3 s beyond the envelope
+    assert monitor.status.violated_seconds[2] > 0
+    assert monitor.runs == 1
+    status = monitor.update(0.0, REST)  # the ride started again
+    assert monitor.runs == 2
+    assert status.level is Level.OK
+    assert status.samples == 1
+    assert status.violated_seconds.sum() == 0
+    assert monitor.update(0.5 * PERIOD, REST).level is Level.ERROR  # a small step back: rejected

@@ -1,0 +1,283 @@
+"""Web dashboard node: live plots of the graph's streams in any browser, no internet needed.
+
+A small HTTP server (Python's own, on ``host``:``port``, 127.0.0.1:8080 by
+default) serves one page and its vendored files (uPlot 1.6.32, MIT, in
+``dashboard_static/``), and streams the data to it as Server-Sent Events on
+``/events``: a snapshot of the last ``history`` samples of every stream when a
+browser connects (so a reload or a reconnect finds everything again; the
+browser's EventSource reconnects by itself), then new samples about ten
+times a second. Streams:
+
+- ride: ``/ride/safety`` (specific force per axis, g, against the
+  envelope's allowed levels; the safety state, shown red, orange or green);
+- gait: ``/kinematics/joint_states`` (angles), ``/dynamics/joint_torques``,
+  ``/muscles/forces`` (forces).
+
+When a stream's stamps go back (a replay started again, a new graph), its
+history is cleared and the page told to start that plot afresh, so a
+restarted graph shows as a new run, not as a tangle. ``/state.json`` gives
+the current state (level, message, sample counts) for scripts.
+
+Parameters: ``host``, ``port`` (0: any free port; the one taken is logged and
+in ``port``), ``history`` (samples kept per stream, 2000), ``push_period``
+(s, 0.1).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import sys
+import threading
+from collections import deque
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from kinestream.core.errors import KinestreamError
+from kinestream.nodes.joint_messages import stamp_seconds
+from kinestream.nodes.spin import run_node
+from kinestream_msgs.msg import MuscleForces, RideSafety
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+STATIC = Path(__file__).parent / 'dashboard_static'
+FILES = {
+    '/': ('index.html', 'text/html; charset=utf-8'),
+    '/dashboard.js': ('dashboard.js', 'text/javascript; charset=utf-8'),
+    '/uPlot.iife.min.js': ('uPlot.iife.min.js', 'text/javascript; charset=utf-8'),
+    '/uPlot.min.css': ('uPlot.min.css', 'text/css; charset=utf-8'),
+}
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+)
+RESTART = 1.0  # s: stamps going back by more than this start a new run
+
+
+class Stream:
+    """The recent samples of one plot: time and a row of values, plus the series' names."""
+
+    def __init__(self, name: str, history: int) -> None:
+        self.name = name
+        self.labels: list[str] = []
+        self.samples: deque[list[float | None]] = deque(maxlen=history)
+        self.pending: list[list[float | None]] = []
+        self.reset = False
+        self.last = float('-inf')  # the last sample's time, s
+
+    def add(self, t: float, labels: list[str], values: list[float]) -> None:
+        """Append a sample; a new run when stamps go back or the series change."""
+        if labels != self.labels or t < self.last - RESTART:
+            self.labels = labels
+            self.samples.clear()
+            self.pending.clear()
+            self.reset = True
+        self.last = t
+        row = [t, *(v if math.isfinite(v) else None for v in values)]  # JSON has no NaN
+        self.samples.append(row)
+        self.pending.append(row)
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything kept, for a browser that connects."""
+        return {'stream': self.name, 'labels': self.labels, 'rows': list(self.samples)}
+
+    def take(self) -> dict[str, Any] | None:
+        """What came since the last take (None if nothing)."""
+        if not self.pending and not self.reset:
+            return None
+        update = {
+            'stream': self.name,
+            'labels': self.labels,
+            'rows': self.pending,
+            'reset': self.reset,
+        }
+        self.pending, self.reset = [], False
+        return update
+
+
+class DashboardNode(Node):
+    """Serves the dashboard; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
+        super().__init__('dashboard', **kwargs)
+        host = str(self.declare_parameter('host', '127.0.0.1').value)
+        port = int(self.declare_parameter('port', 8080).value)
+        history = int(self.declare_parameter('history', 2000).value)
+        push_period = float(self.declare_parameter('push_period', 0.1).value)
+        self._lock = threading.Lock()
+        self.streams = {
+            name: Stream(name, history) for name in ('ride', 'angles', 'torques', 'muscles')
+        }
+        self.state: dict[str, Any] = {'level': None, 'message': 'no verdict yet', 'samples': 0}
+        self._browsers: list[queue.Queue[str]] = []
+        self.create_subscription(RideSafety, '/ride/safety', self._on_safety, QOS)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QOS)
+        self.create_subscription(
+            JointState, '/kinematics/joint_states', self._joints('angles', 'position'), QOS
+        )
+        self.create_subscription(
+            JointState, '/dynamics/joint_torques', self._joints('torques', 'effort'), QOS
+        )
+        self.create_subscription(MuscleForces, '/muscles/forces', self._on_muscles, QOS)
+        self.create_timer(push_period, self._push)
+        try:
+            handler = type('Handler', (_Handler,), {'node': self})
+            self.server = ThreadingHTTPServer((host, port), handler)
+        except OSError as err:
+            msg = f'parameters host, port: cannot serve on {host}:{port}: {err}'
+            raise KinestreamError(msg) from err
+        self.server.daemon_threads = True
+        self.port = int(self.server.server_address[1])
+        self._thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self._thread.start()
+        self.get_logger().info(f'dashboard on http://{host}:{self.port}/')
+
+    def _on_safety(self, message: RideSafety) -> None:
+        values = [*message.acceleration, *message.envelope_upper, *message.envelope_lower]
+        labels = [
+            *(f'{a} (g)' for a in 'xyz'),
+            *(f'{a} allowed +' for a in 'xyz'),
+            *(f'{a} allowed -' for a in 'xyz'),
+        ]
+        with self._lock:
+            if not message.stale:
+                self.streams['ride'].add(stamp_seconds(message.header), labels, values)
+            self.state = {
+                'level': int(message.level),
+                'message': message.message,
+                'samples': int(message.samples),
+                'stale': bool(message.stale),
+                'violated_time': [float(t) for t in message.violated_time],
+            }
+
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            if status.name == 'kinestream/ride_safety' and status.level == bytes([2]):
+                with self._lock:  # a stale stream shows at once, before the next verdict
+                    self.state = {**self.state, 'level': 2, 'message': status.message}
+
+    def _joints(self, stream: str, field: str) -> Callable[[JointState], None]:
+        def on_message(message: JointState) -> None:
+            values = list(getattr(message, field))
+            if values:
+                with self._lock:
+                    self.streams[stream].add(
+                        stamp_seconds(message.header), list(message.name), values
+                    )
+
+        return on_message
+
+    def _on_muscles(self, message: MuscleForces) -> None:
+        with self._lock:
+            self.streams['muscles'].add(
+                stamp_seconds(message.header), list(message.name), list(message.force)
+            )
+
+    def _event(self, kind: str, content: object) -> str:
+        return f'event: {kind}\ndata: {json.dumps(content)}\n\n'
+
+    def snapshot(self) -> str:
+        """The events a browser gets on connecting: every stream's history and the state."""
+        with self._lock:
+            events = [self._event('snapshot', s.snapshot()) for s in self.streams.values()]
+            events.append(self._event('state', self.state))
+        return ''.join(events)
+
+    def _push(self) -> None:
+        with self._lock:
+            updates = [u for u in (s.take() for s in self.streams.values()) if u is not None]
+            events = ''.join(self._event('update', u) for u in updates)
+            events += self._event('state', self.state)
+            clients = list(self._browsers)
+        for client in clients:
+            client.put(events)
+
+    def current(self) -> dict[str, Any]:
+        """The state now (level, message, sample counts)."""
+        with self._lock:
+            return dict(self.state)
+
+    def subscribe(self) -> queue.Queue[str]:
+        """A new browser's queue of events."""
+        client: queue.Queue[str] = queue.Queue(maxsize=100)
+        with self._lock:
+            self._browsers.append(client)
+        return client
+
+    def unsubscribe(self, client: queue.Queue[str]) -> None:
+        """Forget a browser that went away."""
+        with self._lock:
+            if client in self._browsers:
+                self._browsers.remove(client)
+
+    def destroy_node(self) -> None:
+        """Stop the server, then destroy the node."""
+        self.server.shutdown()
+        self.server.server_close()
+        super().destroy_node()
+
+
+class _Handler(BaseHTTPRequestHandler):
+    """The dashboard's HTTP requests: its files, the event stream and the state."""
+
+    node: DashboardNode
+
+    def log_message(self, *_: object) -> None:  # quiet: the node logs what matters
+        return
+
+    def do_GET(self) -> None:  # http.server calls it for a GET
+        path = self.path.split('?')[0]
+        if path == '/events':
+            self._events()
+        elif path == '/state.json':
+            self._send(200, 'application/json', json.dumps(self.node.current()).encode())
+        elif path in FILES:
+            name, kind = FILES[path]
+            self._send(200, kind, (STATIC / name).read_bytes())
+        else:
+            self._send(404, 'text/plain', b'not found')
+
+    def _send(self, code: int, kind: str, body: bytes) -> None:
+        self.send_response(code)
+        self.send_header('Content-Type', kind)
+        self.send_header('Content-Length', str(len(body)))
+        self.send_header('Cache-Control', 'no-store')
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _events(self) -> None:
+        self.send_response(200)
+        self.send_header('Content-Type', 'text/event-stream')
+        self.send_header('Cache-Control', 'no-store')
+        self.end_headers()
+        client = self.node.subscribe()
+        try:
+            self.wfile.write(('retry: 1000\n\n' + self.node.snapshot()).encode())
+            self.wfile.flush()
+            while True:
+                try:
+                    events = client.get(timeout=5.0)
+                except queue.Empty:
+                    events = ': keep-alive\n\n'
+                self.wfile.write(events.encode())
+                self.wfile.flush()
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+        finally:
+            self.node.unsubscribe(client)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the dashboard until shut down; 1 when it cannot serve."""
+    return run_node(DashboardNode, 'dashboard', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
