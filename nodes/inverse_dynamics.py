@@ -57,7 +57,7 @@ INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPo
 OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
-PLATE_HISTORY = 2.0  # s of plate samples kept
+PLATE_HISTORY = 120.0  # s of plate samples kept at most ahead of the frames still to solve
 NEAR = 0.05  # s: plate frames this close to a kinematic frame are merged to interpolate at it
 KINEMATICS = 'kinematics/joint_kinematics'
 AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
@@ -104,6 +104,7 @@ class InverseDynamicsNode(Node):
         self._plates: dict[str, deque[PlateSamples]] = {}
         self._last_plate_wall = time.monotonic()
         self._plate_end = -np.inf
+        self._solved_until = -np.inf  # stamp of the last frame solved: earlier plates are done
         self._unassigned: set[str] = set()
         self.frames = 0
         self.frames_without_plates = 0
@@ -156,7 +157,10 @@ class InverseDynamicsNode(Node):
             )
             history = self._plates.setdefault(plate.name, deque())
             history.append(samples)
-            while len(history) > 1 and history[0].times[-1] < times[-1] - PLATE_HISTORY:
+            # plates no frame will need again: those before the last frame solved (frames come
+            # in order), and, to bound memory, those far behind the newest plate
+            horizon = max(self._solved_until - NEAR, times[-1] - PLATE_HISTORY)
+            while len(history) > 1 and history[0].times[-1] < horizon:
                 history.popleft()
         self._plate_end = max(self._plate_end, float(times[-1]))
         self._process(stale=False)
@@ -190,8 +194,18 @@ class InverseDynamicsNode(Node):
             self._pending.popleft()
             self._solve(message, with_plates=covered)
 
+    def _without_plates(self, t: float, why: str) -> None:
+        """Count (and say) a frame solved without ground reactions."""
+        self.frames_without_plates += 1
+        self.get_logger().warning(
+            f't = {t:.3f} s: {why}; solved without ground reactions '
+            f'({self.frames_without_plates} frames so far)',
+            throttle_duration_sec=5.0,
+        )
+
     def _solve(self, message: JointKinematics, *, with_plates: bool) -> None:
         t = stamp_seconds(message.header)
+        self._solved_until = max(self._solved_until, t)
         q = np.asarray(message.position)[None, :]
         u = np.asarray(message.velocity)[None, :]
         udot = np.asarray(message.acceleration)[None, :]
@@ -218,13 +232,10 @@ class InverseDynamicsNode(Node):
                 else self.assignment
             )
             loads = plate_loads(merged, assignment, np.array([t]))
+            if not merged:  # the plates stopped recording before t: no ground reactions
+                self._without_plates(t, 'no force-plate samples at this time')
         elif self._use_plates:
-            self.frames_without_plates += 1
-            self.get_logger().warning(
-                f't = {t:.3f} s: no force-plate data (stream silent for {self._timeout} s); '
-                f'solved without ground reactions ({self.frames_without_plates} frames so far)',
-                throttle_duration_sec=5.0,
-            )
+            self._without_plates(t, f'force-plate stream silent for {self._timeout} s')
         tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
         frame_id = message.header.frame_id
         names = self.multibody.coordinates

@@ -54,7 +54,7 @@ OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 METHODS = ('polynomial', 'minmax', 'music')
-PENDING = 200  # unpaired frames kept per input; older ones are dropped (and counted)
+PENDING = 100_000  # unpaired frames kept per input at most (memory); see _pair
 KINEMATICS = 'kinematics/joint_kinematics'
 TORQUES = 'dynamics/joint_torques'
 
@@ -85,6 +85,7 @@ class MuscleForcesNode(Node):
         self.actuator_names = self.optimization.actuators.names
         self._kinematics: OrderedDict[int, JointKinematics] = OrderedDict()
         self._torques: OrderedDict[int, JointState] = OrderedDict()
+        self._newest = {KINEMATICS: -1, TORQUES: -1}  # the newest stamp seen of each input, ns
         self._last_stamp: float | None = None
         self.frames = 0
         self.late_frames = 0
@@ -129,6 +130,7 @@ class MuscleForcesNode(Node):
         if names_match(self, KINEMATICS, message.name, self.coordinates):
             stamp = to_ns(stamp_seconds(message.header))
             self._kinematics[stamp] = message
+            self._newest[KINEMATICS] = max(self._newest[KINEMATICS], stamp)
             self._pair(stamp)
 
     def _on_torques(self, message: JointState) -> None:
@@ -137,15 +139,26 @@ class MuscleForcesNode(Node):
             return
         stamp = to_ns(stamp_seconds(message.header))
         self._torques[stamp] = message
+        self._newest[TORQUES] = max(self._newest[TORQUES], stamp)
         self._pair(stamp)
 
     def _pair(self, stamp: int) -> None:
-        """Solve the frame of ``stamp`` once both its messages are in; bound what waits."""
+        """Solve the frame of ``stamp`` once both its messages are in; drop what cannot pair.
+
+        Both streams come in stamp order, so a frame of one older than the other's
+        newest will never get its partner: kinematics without torques are let go,
+        torques without kinematics are dropped and counted. A consumer slower than
+        a rate-0 replay only makes frames wait, it loses none of them.
+        """
         if stamp in self._kinematics and stamp in self._torques:
             self._solve(self._kinematics.pop(stamp), self._torques.pop(stamp))
-        while len(self._kinematics) > PENDING:
+        while self._kinematics and (
+            len(self._kinematics) > PENDING or next(iter(self._kinematics)) < self._newest[TORQUES]
+        ):
             self._kinematics.popitem(last=False)
-        while len(self._torques) > PENDING:
+        while self._torques and (
+            len(self._torques) > PENDING or next(iter(self._torques)) < self._newest[KINEMATICS]
+        ):
             self._torques.popitem(last=False)
             self.dropped_frames += 1
             self.get_logger().warning(

@@ -15,6 +15,7 @@ from kinestream.core.opensim_files import read_table
 
 ROOT = Path(__file__).parents[2]
 OPENSIM = ROOT / '.venv-opensim' / 'bin' / 'python'
+COLUMNS = 'import opensim, sys; print(opensim.TimeSeriesTable(sys.argv[1]).getNumColumns())'
 COMMANDS = (
     'replay',
     'record',
@@ -190,3 +191,72 @@ def test_cli_export_wrong_format_is_named(ride_bag: Path, tmp_path: Path) -> Non
     )
     assert result.returncode == 1
     assert 'no topic /nope' in result.stderr
+
+
+@pytest.fixture(scope='module')
+def gait_bag(tmp_path_factory: pytest.TempPathFactory, data: Path) -> Path:
+    """OpenSim's walking trial through inverse dynamics and static optimisation."""
+    folder = data / 'opensim' / 'gait2392_id'
+    bag = tmp_path_factory.mktemp('gait') / 'bag'
+    result = kinestream(
+        'gait',
+        '--model', str(folder / 'OutputReference' / 'subject01_simbody.osim'),
+        '--coordinates', str(folder / 'subject01_walk1_ik.mot'),
+        '--grf', str(folder / 'subject01_walk1_grf.mot'),
+        '--loads', str(folder / 'subject01_walk1_grf.xml'),
+        '--muscles', 'polynomial', '--rate', '0', '--record', str(bag),
+        '--compare', str(data / 'opensim' / 'opensim_run_inverse_dynamics.sto'),
+        timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    # a slow consumer at rate 0 loses nothing: every frame with its ground reactions
+    worst = float(result.stdout.rsplit('largest torque difference:', 1)[1].split()[0])
+    assert worst < 0.05  # N m, against OpenSim 4.6's ID tool
+    return bag
+
+
+def test_cli_report_of_a_gait_recording(gait_bag: Path, tmp_path: Path, data: Path) -> None:
+    out = tmp_path / 'report'
+    model = data / 'opensim' / 'gait2392_id' / 'OutputReference' / 'subject01_simbody.osim'
+    result = kinestream('report', str(gait_bag), '--out', str(out), '--model', str(model))
+    assert result.returncode == 0, result.stderr
+    page = (out / 'report.html').read_text()
+    for figure in ('kinematics.png', 'muscles.png', 'latency.png'):
+        assert (out / figure).stat().st_size > 10_000
+        assert f'href="{figure}"' in page
+    assert 'late frames' in page
+    assert 'dropped frames 0' in page
+
+
+def test_cli_export_torques_and_muscle_forces(gait_bag: Path, tmp_path: Path) -> None:
+    torques = tmp_path / 'torques.sto'
+    result = kinestream(
+        'export', str(gait_bag), '--topic', '/dynamics/joint_torques', '--out', str(torques)
+    )
+    assert result.returncode == 0, result.stderr
+    table = read_table(torques)
+    assert 'hip_flexion_r_moment' in table.columns
+    assert 'pelvis_tx_force' in table.columns
+    recorded = [m for _, _, m in read_decoded(gait_bag, topics=['/dynamics/joint_torques'])]
+    np.testing.assert_allclose(
+        table.data[:, 1:], [m.effort for m in recorded], rtol=1e-9, atol=1e-9
+    )
+    forces = tmp_path / 'forces.sto'
+    result = kinestream('export', str(gait_bag), '--topic', '/muscles/forces', '--out', str(forces))
+    assert result.returncode == 0, result.stderr
+    table = read_table(forces)
+    muscles = [m for _, _, m in read_decoded(gait_bag, topics=['/muscles/forces'])]
+    assert table.columns[1:] == (*muscles[0].name, *muscles[0].actuator_name)
+    np.testing.assert_allclose(
+        table.data[:, 1 : 1 + len(muscles[0].name)],
+        [m.force for m in muscles],
+        rtol=1e-9,
+        atol=1e-9,
+    )
+    if OPENSIM.exists():
+        check = subprocess.run(
+            [str(OPENSIM), '-c', COLUMNS, str(forces)],
+            capture_output=True, text=True, timeout=120, check=False,
+        )  # fmt: skip
+        assert check.returncode == 0, check.stderr
+        assert int(check.stdout) == len(table.columns) - 1

@@ -137,3 +137,36 @@ def test_muscle_forces_node_publishes_the_core_solution(
         f'\nnode: {np.mean([m.solve_time for m in received]) * 1e3:.2f} ms per frame, '
         f'late {received[-1].late_frames} of {len(received)}'
     )
+
+
+def test_muscle_forces_node_loses_no_frame_to_a_fast_source(ros_context, trial) -> None:
+    """Every kinematic frame first, then every torque (a rate-0 replay ahead of the dynamics).
+
+    The node once kept 200 unpaired frames and dropped older ones: the first
+    frames of a longer trial lost their kinematics and were never solved.
+    """
+    model, actuators, multibody, _, recruit = trial
+    recruited = recruit(StaticOptimization(
+        MusclePaths(multibody, read_muscles(model)), read_actuators(actuators)
+    ))  # fmt: skip
+    node = MuscleForcesNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('model', value=str(model)),
+            Parameter('actuators', value=str(actuators)),
+        ],
+    )
+    solved = []
+    node._gate.publish = lambda _, message: solved.append(message)  # the frames as solved
+    names = multibody.coordinates
+    frames = 260
+    states = [k % len(recruited.times) for k in range(frames)]
+    for k, state in enumerate(states):
+        motion = (recruited.q[state], recruited.u[state], np.zeros(len(names)))
+        node._on_kinematics(joint_kinematics(0.01 * k, 'ground', names, motion))
+    for k, state in enumerate(states):
+        node._on_torques(joint_state(0.01 * k, 'ground', names, effort=recruited.tau[state]))
+    node.destroy_node()
+    assert len(solved) == frames
+    assert node.dropped_frames == 0
+    assert all(m.status == SOLVED for m in solved)
