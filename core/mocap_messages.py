@@ -17,7 +17,11 @@ from kinestream.core.cdr import message_type, serialize
 from kinestream.core.timeline import sec_nanosec
 
 if TYPE_CHECKING:
+    import numpy.typing as npt
+
     from kinestream.core.capture import Capture
+
+    FloatArray = npt.NDArray[np.float64]
 
 MARKER_FRAME = 'kinestream_msgs/msg/MarkerFrame'
 FORCE_PLATE_FRAME = 'kinestream_msgs/msg/ForcePlateFrame'
@@ -25,6 +29,9 @@ ANALOG_FRAME = 'kinestream_msgs/msg/AnalogFrame'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 MARKER_DIAMETER = 0.014  # m
 MARKER_COLOR = (0.1, 0.6, 1.0, 1.0)  # RGBA
+SKELETON_COLOR = (0.95, 0.55, 0.1, 1.0)  # RGBA
+SEGMENT_WIDTH = 0.012  # m
+JOINT_DIAMETER = 0.03  # m
 
 
 def _t(name: str) -> Any:  # noqa: ANN401 - a rosbags message class
@@ -114,28 +121,36 @@ def analog_frame(capture: Capture, index: int, frame_id: str) -> bytes:
     )
 
 
-def markers_view(capture: Capture, index: int, frame_id: str) -> bytes:
-    """visualization_msgs/MarkerArray of a frame: its valid markers as one sphere list."""
-    positions = capture.markers.positions[index][capture.markers.valid[index]]
+def _marker(
+    stamp: float,
+    frame_id: str,
+    *,
+    namespace: str,
+    kind: str,
+    points: FloatArray,
+    size: float,
+    color: tuple[float, float, float, float],
+) -> Any:  # noqa: ANN401 - a rosbags visualization_msgs/Marker
+    """One visualization_msgs/Marker of many points (a sphere list, a line list)."""
     point = _t('geometry_msgs/msg/Point')
     vector = _t('geometry_msgs/msg/Vector3')
     quaternion = _t('geometry_msgs/msg/Quaternion')
-    r, g, b, a = MARKER_COLOR
+    r, g, b, a = color
     marker = _t('visualization_msgs/msg/Marker')
-    spheres = marker(
-        header=_header(float(capture.frame_times[index]), frame_id),
-        ns='markers',
+    return marker(
+        header=_header(stamp, frame_id),
+        ns=namespace,
         id=0,
-        type=marker.SPHERE_LIST,
+        type=getattr(marker, kind),
         action=marker.ADD,
         pose=_t('geometry_msgs/msg/Pose')(
             position=point(x=0.0, y=0.0, z=0.0), orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         ),
-        scale=vector(x=MARKER_DIAMETER, y=MARKER_DIAMETER, z=MARKER_DIAMETER),
+        scale=vector(x=size, y=size, z=size),
         color=_t('std_msgs/msg/ColorRGBA')(r=r, g=g, b=b, a=a),
         lifetime=_t('builtin_interfaces/msg/Duration')(sec=0, nanosec=0),
         frame_locked=False,
-        points=[point(x=x, y=y, z=z) for x, y, z in positions.tolist()],
+        points=[point(x=x, y=y, z=z) for x, y, z in np.asarray(points).reshape(-1, 3).tolist()],
         colors=[],
         texture_resource='',
         texture=_t('sensor_msgs/msg/CompressedImage')(
@@ -149,7 +164,37 @@ def markers_view(capture: Capture, index: int, frame_id: str) -> bytes:
         ),
         mesh_use_embedded_materials=False,
     )
+
+
+def markers_view(capture: Capture, index: int, frame_id: str) -> bytes:
+    """visualization_msgs/MarkerArray of a frame: its valid markers as one sphere list."""
+    spheres = _marker(
+        float(capture.frame_times[index]),
+        frame_id,
+        namespace='markers',
+        kind='SPHERE_LIST',
+        points=capture.markers.positions[index][capture.markers.valid[index]],
+        size=MARKER_DIAMETER,
+        color=MARKER_COLOR,
+    )
     return serialize(_t(MARKER_ARRAY)(markers=[spheres]), MARKER_ARRAY)
+
+
+def skeleton_view(stamp: float, frame_id: str, lines: FloatArray) -> bytes:
+    """visualization_msgs/MarkerArray of a skeleton: segments (S, 2, 3) as lines, joints as spheres.
+
+    ``lines`` holds each segment's two ends, m, in ``frame_id``.
+    """
+    lines = np.asarray(lines, dtype=np.float64).reshape(-1, 2, 3)
+    segments = _marker(
+        stamp, frame_id, namespace='skeleton', kind='LINE_LIST', points=lines,
+        size=SEGMENT_WIDTH, color=SKELETON_COLOR,
+    )  # fmt: skip
+    joints = _marker(
+        stamp, frame_id, namespace='joints', kind='SPHERE_LIST', points=lines[:, 1],
+        size=JOINT_DIAMETER, color=SKELETON_COLOR,
+    )  # fmt: skip
+    return serialize(_t(MARKER_ARRAY)(markers=[segments, joints]), MARKER_ARRAY)
 
 
 def view_stride(point_rate: float, view_rate: float) -> int:

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from tqdm import tqdm
 
 from kinestream.core.bag.reader import bag_info, read_decoded, read_messages
 from kinestream.core.bag.summary import bag_summary
@@ -262,7 +263,11 @@ def write_page(bag: Path, out: Path, sections: Sequence[Section]) -> Path:
 
 
 def write_session_report(
-    bag: Path, out: Path, *, extra: Callable[[Path], Sequence[Section]] | None = None
+    bag: Path,
+    out: Path,
+    *,
+    extra: Callable[[Path], Sequence[Section]] | None = None,
+    progress: bool = True,
 ) -> tuple[Path, list[Path]]:
     """The report of ``bag`` into the new directory ``out``: the page and the figures.
 
@@ -271,6 +276,7 @@ def write_session_report(
         out: the directory to create (it must not exist).
         extra: makes more sections, given ``out`` once it exists (the muscle
             report, which needs the model).
+        progress: show a progress bar (one step per section).
 
     Raises:
         BagError: an unreadable recording, or one with no stream to report.
@@ -279,17 +285,17 @@ def write_session_report(
     """
     bag_info(bag)  # a clear error on a directory that is not a bag
     out.mkdir(parents=True, exist_ok=False)
-    sections = [
-        s
-        for s in (
-            markers_section(bag, out),
-            kinematics_section(bag, out),
-            ride_section(bag, out),
-            latency_section(bag, out),
-        )
-        if s is not None
+    makers: list[Callable[[], Sequence[Section | None]]] = [
+        lambda: [markers_section(bag, out)],
+        lambda: [kinematics_section(bag, out)],
+        lambda: [ride_section(bag, out)],
+        lambda: [latency_section(bag, out)],
     ]
-    sections += list(extra(out) if extra is not None else ())
+    if extra is not None:
+        makers.append(lambda: extra(out))
+    sections: list[Section] = []
+    for make in tqdm(makers, desc='report', unit='section', disable=not progress):
+        sections += [s for s in make() if s is not None]
     if not sections:
         msg = f'{bag}: no stream this report knows (markers, kinematics, muscles, ride)'
         raise BagError(msg)

@@ -246,7 +246,8 @@ def main(argv: list[str] | None = None) -> int:
         model['calibration'] = str(calibrate(args))
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
-        'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1}
+        'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1},
+        'skeleton': dict(model),  # the model's segments for 3-D views (not waited for)
     }
     derived = [TORQUES, '/dynamics/residuals']
     consumers = 1  # of the kinematics and torques, besides the recorder
@@ -300,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                     status,
                     KINEMATICS,
                     '/kinematics/joint_states',
+                    '/kinematics/skeleton',
                 }
             ),
             'finish_derived': [f'{topic}={source}' for topic in derived],

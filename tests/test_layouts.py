@@ -14,6 +14,7 @@ LAYOUTS = Path(__file__).parents[1] / 'layouts'
 # the graph's topics and their types (msgs/README.md)
 TOPICS = {
     '/mocap/markers_viz': 'visualization_msgs/msg/MarkerArray',
+    '/kinematics/skeleton': 'visualization_msgs/msg/MarkerArray',
     '/mocap/force_plates': 'kinestream_msgs/msg/ForcePlateFrame',
     '/kinematics/joint_states': 'sensor_msgs/msg/JointState',
     '/dynamics/joint_torques': 'sensor_msgs/msg/JointState',

@@ -260,3 +260,25 @@ def test_cli_export_torques_and_muscle_forces(gait_bag: Path, tmp_path: Path) ->
         )  # fmt: skip
         assert check.returncode == 0, check.stderr
         assert int(check.stdout) == len(table.columns) - 1
+
+
+def test_cli_record_live_topics(data: Path, tmp_path: Path) -> None:
+    from subprocess import PIPE, Popen  # noqa: PLC0415
+
+    ride = Popen(
+        [sys.executable, '-m', 'kinestream.launch.cli', 'ride', '--ride',
+         str(data / 'winx' / 'winx_ride.json'), '--loop'],
+        stdout=PIPE, stderr=PIPE, text=True,
+    )  # fmt: skip
+    try:
+        bag = tmp_path / 'live'
+        result = kinestream(
+            'record', '--output', str(bag), '--topics', '/ride/safety', '--duration', '6'
+        )
+        assert result.returncode == 0, result.stderr
+        assert '/ride/safety' in result.stdout
+        verdicts = [m for _, _, m in read_decoded(bag, topics=['/ride/safety'])]
+        assert len(verdicts) > 50  # 100 Hz for the seconds the ride was on while recording
+    finally:
+        ride.terminate()
+        ride.communicate(timeout=30)
