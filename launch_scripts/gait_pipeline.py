@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
         'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1},
-        'skeleton': dict(model),  # the model's segments for 3-D views (not waited for)
+        'skeleton': {**model, 'wait_for_subscribers': 1},  # the model's segments, for 3-D views
     }
     derived = [TORQUES, '/dynamics/residuals']
     consumers = 1  # of the kinematics and torques, besides the recorder
@@ -275,7 +275,12 @@ def main(argv: list[str] | None = None) -> int:
             'grf': args.grf,
             'cutoff': args.cutoff,
         }
-        waited = [f'{KINEMATICS}={1 + consumers}', '/mocap/force_plates']
+        # the recorder and the skeleton on the joint states
+        waited = [
+            f'{KINEMATICS}={1 + consumers}',
+            '/mocap/force_plates',
+            '/kinematics/joint_states=2',
+        ]
     else:
         extra['inverse_kinematics'] = {
             **model,

@@ -8,7 +8,8 @@ body's, and a sphere at each; :mod:`kinestream.core.skeleton`) at most
 
 Parameters: the model (``model``: .osim, or ``custom`` with ``custom_tables``,
 ``height``, ``mass``, ``calibration``), ``frame_id`` (``lab``: the capture's
-frame, which the model's ground is in this pipeline), ``viz_rate`` (Hz, 30).
+frame, which the model's ground is in this pipeline), ``viz_rate`` (Hz, 30),
+``wait_for_subscribers`` and ``wait_timeout`` (:mod:`kinestream.nodes.gate`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ from visualization_msgs.msg import MarkerArray
 from kinestream.core.mocap_messages import skeleton_view
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.skeleton import skeleton_lines, skeleton_pairs
+from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 STATES = 'kinematics/joint_states'
 EPSILON = 1e-6  # s: stamps of a nominal rate are not exact
 
@@ -46,7 +49,13 @@ class SkeletonNode(Node):
         self._last = -np.inf
         self.pairs = skeleton_pairs(self.multibody)
         self._publisher = self.create_publisher(MarkerArray, 'kinematics/skeleton', QOS)
-        self.create_subscription(JointState, STATES, self._on_states, QOS)
+        self._gate = SubscriberGate(
+            self,
+            [self._publisher],
+            wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+        self.create_subscription(JointState, STATES, self._on_states, INPUT_QOS)
 
     def _on_states(self, message: JointState) -> None:
         t = stamp_seconds(message.header)
@@ -56,7 +65,7 @@ class SkeletonNode(Node):
             return
         self._last = t
         lines = skeleton_lines(self.multibody, np.asarray(message.position), self.pairs)
-        self._publisher.publish(skeleton_view(t, self.frame_id, lines))
+        self._gate.publish(self._publisher, skeleton_view(t, self.frame_id, lines))
 
 
 def main(args: list[str] | None = None) -> int:
