@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfilt, sosfiltfilt
 
 from kinestream.core.errors import CaptureError
 
@@ -53,6 +53,8 @@ MUSCLES: dict[str, tuple[str, ...]] = {
     'GasM': ('GastrocnemiusMedialis', 'med_gas', 'Gastrocnemius'),
     'ST': ('Semitendinosus', 'semiten'),
 }
+#: An EMG label ends in <muscle abbreviation>_<side> (``Voltage.GM_Droit``).
+LABEL = re.compile(r'(?:^|[.\s_])([A-Za-z]+)[_ ]([A-Za-z]+)$')
 SIDES = {'droit': 'r', 'gauche': 'l', 'r': 'r', 'l': 'l', 'right': 'r', 'left': 'l'}
 
 
@@ -128,10 +130,9 @@ def match_channels(labels: Sequence[str], names: Sequence[str]) -> list[EmgMatch
     and the side suffix (``GluteusMaximus1_r``, ``glut_max2_r``). Only
     channels with at least one such muscle are returned.
     """
-    pattern = re.compile(r'(?:^|[.\s_])([A-Za-z]+)[_ ]([A-Za-z]+)$')
     matches = []
     for channel, label in enumerate(labels):
-        found = pattern.search(label)
+        found = LABEL.search(label)
         if found is None:
             continue
         abbreviation, side = found.group(1), SIDES.get(found.group(2).lower())
@@ -173,3 +174,64 @@ def emg_envelopes(
         kept.append(match)
     values = np.stack(envelopes, axis=1) if envelopes else np.zeros((len(analogs.values), 0))
     return analogs.sampling.times, values, kept
+
+
+def emg_channels(labels: Sequence[str]) -> list[int]:
+    """Indices of the analog ``labels`` naming an EMG channel, ``<muscle>_<side>`` (MUSCLES)."""
+    found = [LABEL.search(label) for label in labels]
+    return [
+        k
+        for k, match in enumerate(found)
+        if match is not None and match.group(1) in MUSCLES and match.group(2).lower() in SIDES
+    ]
+
+
+class LiveEnvelope:
+    """Causal linear envelopes of C channels, block after block, for a live view.
+
+    The same band-pass, rectification and low-pass as :func:`envelope`, run
+    forward only (filter states kept between blocks), so it lags the
+    zero-phase offline envelope by the filters' group delay, and each sample
+    is normalised by its channel's largest value up to it (the offline one by
+    the trial's), so the way the stream is cut into blocks changes nothing. A
+    non-finite sample gives NaN on its channel and restarts that channel's
+    filters, so it is flagged and does not poison what follows.
+
+    Raises:
+        CaptureError: a band or cutoff that ``rate`` cannot carry.
+
+    """
+
+    def __init__(
+        self,
+        rate: float,
+        channels: int,
+        *,
+        band: tuple[float, float] = BAND,
+        cutoff: float = CUTOFF,
+        order: int = ORDER,
+    ) -> None:
+        check_filters(rate, band=band, cutoff=cutoff)
+        self._band = butter(order, band, btype='bandpass', fs=rate, output='sos')
+        self._low = butter(order, cutoff, btype='lowpass', fs=rate, output='sos')
+        self._state_band = np.zeros((self._band.shape[0], 2, channels))
+        self._state_low = np.zeros((self._low.shape[0], 2, channels))
+        self._peak = np.zeros(channels)  # the filters start at rest: nothing came before
+
+    def update(self, block: FloatArray) -> FloatArray:
+        """(S, C) envelopes of the next S samples (S, C) of raw EMG, peak so far 1."""
+        block = np.asarray(block, dtype=np.float64)
+        bad = ~np.isfinite(block)
+        clean = np.where(bad, 0.0, block)
+        band, self._state_band = sosfilt(self._band, clean, axis=0, zi=self._state_band)
+        smooth, self._state_low = sosfilt(self._low, np.abs(band), axis=0, zi=self._state_low)
+        broken = bad.any(axis=0)
+        self._state_band[:, :, broken] = 0.0
+        self._state_low[:, :, broken] = 0.0
+        smooth = np.where(bad, np.nan, smooth)
+        # each sample by the channel's peak up to it (causal), the blocks' split changing nothing
+        seen = np.vstack([self._peak, np.where(bad, 0.0, smooth)])
+        peaks = np.maximum.accumulate(seen, axis=0)[1:]
+        self._peak = peaks[-1] if len(peaks) else self._peak
+        with np.errstate(invalid='ignore', divide='ignore'):
+            return np.asarray(np.where(peaks > 0, smooth / peaks, 0.0), dtype=np.float64)

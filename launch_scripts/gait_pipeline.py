@@ -43,6 +43,7 @@ from kinestream.core.bag.reader import read_messages
 from kinestream.core.c3d import read_c3d
 from kinestream.core.calibration import calibrate_scaled
 from kinestream.core.cdr import deserialize
+from kinestream.core.emg import emg_channels
 from kinestream.core.errors import KinestreamError
 from kinestream.core.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
@@ -212,6 +213,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+def has_emg(c3d: Path) -> bool:
+    """Whether the capture has EMG channels (named as :func:`emg_channels` knows them)."""
+    analogs = read_c3d(c3d).analogs
+    return analogs is not None and bool(emg_channels(analogs.labels))
+
+
 def model_settings(args: argparse.Namespace, model: dict[str, object]) -> ModelSettings:
     """The model the nodes are given (``model``: their parameters), for the core's loaders."""
     calibration = model.get('calibration')
@@ -292,6 +299,11 @@ def main(argv: list[str] | None = None) -> int:
         module, status = 'replay', '/mocap/replay_status'
         parameters = {'file': args.trc or args.c3d, 'grf': args.grf, 'viz_rate': 0.0}
         waited = ['/mocap/markers', '/mocap/force_plates']
+        if args.c3d and has_emg(Path(args.c3d)):
+            # live EMG envelopes, beside the predicted activations; the raw EMG recorded too
+            extra['emg_envelope'] = {'wait_for_subscribers': 1}
+            derived.append('/emg/envelopes')
+            waited.append('/mocap/analogs=2')
     code = run_stream_graph(
         args,
         module=module,

@@ -11,7 +11,8 @@ times a second. Streams:
 - ride: ``/ride/safety`` (specific force per axis, g, against the
   envelope's allowed levels; the safety state, shown red, orange or green);
 - gait: ``/kinematics/joint_states`` (angles), ``/dynamics/joint_torques``,
-  ``/muscles/forces`` (forces).
+  ``/muscles/forces`` (forces and activations), ``/emg/envelopes`` (the live
+  EMG envelopes, beside the activations).
 
 When a stream's stamps go back (a replay started again, a new graph), its
 history is cleared and the page told to start that plot afresh, so a
@@ -43,7 +44,7 @@ from sensor_msgs.msg import JointState
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.joint_messages import stamp_seconds
 from kinestream.nodes.spin import run_node
-from kinestream_msgs.msg import MuscleForces, RideSafety
+from kinestream_msgs.msg import AnalogFrame, MuscleForces, RideSafety
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -113,7 +114,8 @@ class DashboardNode(Node):
         push_period = float(self.declare_parameter('push_period', 0.1).value)
         self._lock = threading.Lock()
         self.streams = {
-            name: Stream(name, history) for name in ('ride', 'angles', 'torques', 'muscles')
+            name: Stream(name, history)
+            for name in ('ride', 'angles', 'torques', 'muscles', 'activations', 'emg')
         }
         self.state: dict[str, Any] = {'level': None, 'message': 'no verdict yet', 'samples': 0}
         self._browsers: list[queue.Queue[str]] = []
@@ -126,6 +128,7 @@ class DashboardNode(Node):
             JointState, '/dynamics/joint_torques', self._joints('torques', 'effort'), QOS
         )
         self.create_subscription(MuscleForces, '/muscles/forces', self._on_muscles, QOS)
+        self.create_subscription(AnalogFrame, '/emg/envelopes', self._on_emg, QOS)
         self.create_timer(push_period, self._push)
         try:
             handler = type('Handler', (_Handler,), {'node': self})
@@ -175,10 +178,18 @@ class DashboardNode(Node):
         return on_message
 
     def _on_muscles(self, message: MuscleForces) -> None:
+        t, names = stamp_seconds(message.header), list(message.name)
         with self._lock:
-            self.streams['muscles'].add(
-                stamp_seconds(message.header), list(message.name), list(message.force)
-            )
+            self.streams['muscles'].add(t, names, list(message.force))
+            self.streams['activations'].add(t, names, list(message.activation))
+
+    def _on_emg(self, message: AnalogFrame) -> None:
+        if not message.samples:
+            return
+        labels = list(message.labels)
+        last = list(message.values[-len(labels) :])  # the frame's last sub-sample
+        with self._lock:
+            self.streams['emg'].add(stamp_seconds(message.header), labels, last)
 
     def _event(self, kind: str, content: object) -> str:
         return f'event: {kind}\ndata: {json.dumps(content)}\n\n'

@@ -19,6 +19,7 @@ TOPICS = {
     '/kinematics/joint_states': 'sensor_msgs/msg/JointState',
     '/dynamics/joint_torques': 'sensor_msgs/msg/JointState',
     '/muscles/forces': 'kinestream_msgs/msg/MuscleForces',
+    '/emg/envelopes': 'kinestream_msgs/msg/AnalogFrame',
     '/ride/seat_pose': 'geometry_msgs/msg/PoseStamped',
     '/ride/seat_accel': 'geometry_msgs/msg/AccelStamped',
     '/ride/safety': 'kinestream_msgs/msg/RideSafety',

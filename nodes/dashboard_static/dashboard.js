@@ -7,6 +7,8 @@ const TITLES = {
   angles: 'Joint angles, rad',
   torques: 'Joint torques, N m',
   muscles: 'Muscle forces, N',
+  activations: 'Predicted activations',
+  emg: 'EMG envelopes (live, normalised)',
 };
 const COLOURS = ['#1f77b4', '#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#17becf',
                  '#bcbd22', '#ff7f0e', '#7f7f7f', '#393b79', '#637939', '#843c39'];
