@@ -155,6 +155,11 @@ def _raise_interrupt(*_: object) -> None:
     raise KeyboardInterrupt
 
 
+def _port_option(parser: ArgumentParser, flag: str, port: int, text: str) -> None:
+    """An option that starts a server: off by default, ``port`` when given bare."""
+    parser.add_argument(flag, type=int, nargs='?', const=port, default=0, metavar='PORT', help=text)
+
+
 def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
     """The options every streaming launch script shares: rate, loop, record, summary, range."""
     parser.add_argument('--rate', type=float, default=1.0, help=rate_help)
@@ -164,26 +169,17 @@ def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
         '--max-bag-size', type=int, default=0, help='bytes per MCAP file (0: one file)'
     )
     parser.add_argument('--summary', action='store_true', help='print what was recorded')
-    parser.add_argument(
+    _port_option(
+        parser,
         '--foxglove',
-        type=int,
-        nargs='?',
-        const=8765,
-        default=0,
-        metavar='PORT',
-        help='serve every topic live to Foxglove on ws://HOST:PORT (8765; layouts/*.json)',
+        8765,
+        'serve every topic live to Foxglove on ws://HOST:PORT (8765; layouts/*.json)',
     )
     parser.add_argument(
         '--foxglove-host', default='127.0.0.1', help='the Foxglove server address (this host)'
     )
-    parser.add_argument(
-        '--dashboard',
-        type=int,
-        nargs='?',
-        const=8080,
-        default=0,
-        metavar='PORT',
-        help='live plots in any browser on http://127.0.0.1:PORT/ (8080)',
+    _port_option(
+        parser, '--dashboard', 8080, 'live plots in any browser on http://127.0.0.1:PORT/ (8080)'
     )
     parser.add_argument(
         '--discovery-range',
