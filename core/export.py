@@ -55,7 +55,8 @@ def write_table(
         )
         stream.write('\t'.join(['time', *columns]) + '\n')
         for row in rows:
-            stream.write('\t'.join(f'{v:.10g}' for v in row) + '\n')
+            time_text = repr(float(row[0]))  # full precision: stamps may be epoch times
+            stream.write('\t'.join([time_text, *(f'{v:.10g}' for v in row[1:])]) + '\n')
     return path
 
 
@@ -69,6 +70,9 @@ def _stamp(message: Any, log_time: int) -> float:  # noqa: ANN401 - a decoded me
 def _flatten(value: Any, prefix: str, out: dict[str, float]) -> None:  # noqa: ANN401
     if isinstance(value, bool | int | float | np.integer | np.floating):
         out[prefix] = float(value)
+    elif isinstance(value, bytes | bytearray | memoryview):  # uint8[] and byte[] fields
+        for k, item in enumerate(bytes(value)):
+            out[f'{prefix}[{k}]'] = float(item)
     elif isinstance(value, list | tuple | np.ndarray):
         for k, item in enumerate(value):
             _flatten(item, f'{prefix}[{k}]', out)
@@ -85,7 +89,7 @@ def _write_csv(out: Path, times: FloatArray, messages: Sequence[Any]) -> int:
         flat: dict[str, float] = {}
         _flatten(message, '', flat)
         rows.append({k: v for k, v in flat.items() if not k.startswith('header.')})
-    columns = list(rows[0])
+    columns = list(dict.fromkeys(key for row in rows for key in row))  # every field, in order
     with out.open('x', newline='', encoding='utf-8') as stream:
         writer = csv.writer(stream)
         writer.writerow(['time', *columns])
@@ -138,8 +142,8 @@ def export_topic(bag: Path, topic: str, out: Path) -> int:
     data = []
     for message in messages:
         labels, values = _table_values(topic, types[topic], message)
-        if labels != columns:
-            msg = f'{bag}: {topic}: the columns change between messages'
+        if labels != columns or len(values) != len(columns):
+            msg = f'{bag}: {topic}: the columns change between messages, or a message has no values'
             raise BagError(msg)
         data.append(values)
     write_table(out, columns, times, np.array(data, dtype=np.float64), name=topic.strip('/'))

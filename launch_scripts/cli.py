@@ -15,8 +15,10 @@ field at fault; long offline work shows a progress bar.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,6 +31,7 @@ from kinestream.core.errors import KinestreamError
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
+CLOSE_TIMEOUT = 30.0  # s a recorder interrupted may take to close its bag
 # the graphs: the launch scripts, whose options each subcommand takes as they are
 SCRIPTS = {
     'replay': ('replay_c3d', 'replay a capture (C3D, .trc) as topics, and record it'),
@@ -132,7 +135,9 @@ def record(argv: list[str]) -> int:
             while process.poll() is None and (deadline is None or time.monotonic() < deadline):
                 time.sleep(0.1)
         except KeyboardInterrupt:
-            pass
+            # the terminal's Ctrl-C reached the recorder too: let it close its bag, no second signal
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(timeout=CLOSE_TIMEOUT)
         code = graph.stop('recorder') if process.poll() is None else process.returncode
     if Path(args.output).is_dir():
         print(bag_summary(args.output))

@@ -26,6 +26,7 @@ in ``port``), ``history`` (samples kept per stream, 2000), ``push_period``
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import queue
@@ -60,6 +61,7 @@ QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 RESTART = 1.0  # s: stamps going back by more than this start a new run
+CLIENT_QUEUE = 100  # pushes a browser may fall behind before it is let go
 
 
 class Stream:
@@ -80,14 +82,17 @@ class Stream:
             self.samples.clear()
             self.pending.clear()
             self.reset = True
+        elif t <= self.last:
+            return  # out of order within a run: the plot's time only goes forward
         self.last = t
         row = [t, *(v if math.isfinite(v) else None for v in values)]  # JSON has no NaN
         self.samples.append(row)
         self.pending.append(row)
 
     def snapshot(self) -> dict[str, Any]:
-        """Everything kept, for a browser that connects."""
-        return {'stream': self.name, 'labels': self.labels, 'rows': list(self.samples)}
+        """The rows pushed so far, for a browser that connects (the rest come next)."""
+        rows = [] if self.reset else list(self.samples)[: len(self.samples) - len(self.pending)]
+        return {'stream': self.name, 'labels': self.labels, 'rows': rows}
 
     def take(self) -> dict[str, Any] | None:
         """What came since the last take (None if nothing)."""
@@ -118,7 +123,7 @@ class DashboardNode(Node):
             for name in ('ride', 'angles', 'torques', 'muscles', 'activations', 'emg')
         }
         self.state: dict[str, Any] = {'level': None, 'message': 'no verdict yet', 'samples': 0}
-        self._browsers: list[queue.Queue[str]] = []
+        self._browsers: list[queue.Queue[str | None]] = []
         self.create_subscription(RideSafety, '/ride/safety', self._on_safety, QOS)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QOS)
         self.create_subscription(
@@ -138,6 +143,7 @@ class DashboardNode(Node):
             raise KinestreamError(msg) from err
         self.server.daemon_threads = True
         self.port = int(self.server.server_address[1])
+        self.serving = True
         self._thread = threading.Thread(target=self.server.serve_forever, daemon=True)
         self._thread.start()
         self.get_logger().info(f'dashboard on http://{host}:{self.port}/')
@@ -184,9 +190,9 @@ class DashboardNode(Node):
             self.streams['activations'].add(t, names, list(message.activation))
 
     def _on_emg(self, message: AnalogFrame) -> None:
-        if not message.samples:
-            return
         labels = list(message.labels)
+        if not message.samples or not labels:
+            return
         last = list(message.values[-len(labels) :])  # the frame's last sub-sample
         with self._lock:
             self.streams['emg'].add(stamp_seconds(message.header), labels, last)
@@ -194,12 +200,17 @@ class DashboardNode(Node):
     def _event(self, kind: str, content: object) -> str:
         return f'event: {kind}\ndata: {json.dumps(content)}\n\n'
 
-    def snapshot(self) -> str:
-        """The events a browser gets on connecting: every stream's history and the state."""
+    def connect(self) -> tuple[queue.Queue[str | None], str]:
+        """A new browser's queue of events and what it gets first (every stream's history).
+
+        Both at once, under the lock, so no push falls between them.
+        """
+        client: queue.Queue[str | None] = queue.Queue(maxsize=CLIENT_QUEUE)
         with self._lock:
             events = [self._event('snapshot', s.snapshot()) for s in self.streams.values()]
             events.append(self._event('state', self.state))
-        return ''.join(events)
+            self._browsers.append(client)
+        return client, ''.join(events)
 
     def _push(self) -> None:
         with self._lock:
@@ -208,28 +219,35 @@ class DashboardNode(Node):
             events += self._event('state', self.state)
             clients = list(self._browsers)
         for client in clients:
-            client.put(events)
+            try:
+                client.put_nowait(events)
+            except queue.Full:  # a browser that stopped reading: let it go, never wait for it
+                self.unsubscribe(client)
 
     def current(self) -> dict[str, Any]:
         """The state now (level, message, sample counts)."""
         with self._lock:
             return dict(self.state)
 
-    def subscribe(self) -> queue.Queue[str]:
-        """A new browser's queue of events."""
-        client: queue.Queue[str] = queue.Queue(maxsize=100)
-        with self._lock:
-            self._browsers.append(client)
-        return client
-
-    def unsubscribe(self, client: queue.Queue[str]) -> None:
+    def unsubscribe(self, client: queue.Queue[str | None]) -> None:
         """Forget a browser that went away."""
         with self._lock:
             if client in self._browsers:
                 self._browsers.remove(client)
 
+    def is_connected(self, client: queue.Queue[str | None]) -> bool:
+        """Whether the browser of ``client`` is still served."""
+        with self._lock:
+            return client in self._browsers
+
     def destroy_node(self) -> None:
-        """Stop the server, then destroy the node."""
+        """Stop the server and every event stream, then destroy the node."""
+        self.serving = False
+        with self._lock:
+            browsers, self._browsers = self._browsers, []
+        for client in browsers:
+            with contextlib.suppress(queue.Full):
+                client.put_nowait(None)
         self.server.shutdown()
         self.server.server_close()
         super().destroy_node()
@@ -268,15 +286,17 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header('Content-Type', 'text/event-stream')
         self.send_header('Cache-Control', 'no-store')
         self.end_headers()
-        client = self.node.subscribe()
+        client, snapshot = self.node.connect()
         try:
-            self.wfile.write(('retry: 1000\n\n' + self.node.snapshot()).encode())
+            self.wfile.write(('retry: 1000\n\n' + snapshot).encode())
             self.wfile.flush()
-            while True:
+            while self.node.serving:
                 try:
                     events = client.get(timeout=5.0)
                 except queue.Empty:
                     events = ': keep-alive\n\n'
+                if events is None or not self.node.is_connected(client):
+                    break  # let go (too slow) or the node is closing
                 self.wfile.write(events.encode())
                 self.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):

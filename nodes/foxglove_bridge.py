@@ -6,7 +6,8 @@ advertised on the server as a channel of CDR messages with its ros2msg schema
 Foxglove app connected to ``ws://HOST:PORT`` decodes everything, and the
 same layouts (``layouts/*.json``) open a recorded bag. Messages keep the
 capture's timeline: the log time is the header stamp when the message has
-one (as in the recorder's bags), else the time of reception.
+one, else the last stamp forwarded (as in the recorder's bags; the time of
+reception before any).
 
 Parameters: ``host`` (127.0.0.1: this machine only unless asked otherwise),
 ``port`` (8765), ``topics`` (empty: every topic but ``exclude``), ``exclude``
@@ -59,6 +60,7 @@ class FoxgloveBridge(Node):
             raise KinestreamError(msg) from err
         self.channels: dict[str, foxglove.Channel] = {}
         self.counts: dict[str, int] = {}
+        self._last_stamp: int | None = None  # the last header stamp forwarded, ns
         self._discovery = TopicDiscovery(
             self,
             wanted=topics,
@@ -97,7 +99,10 @@ class FoxgloveBridge(Node):
         stamped = has_leading_header(type_name)
 
         def forward(data: bytes) -> None:
-            log_time = header_stamp_ns(data) if stamped else time.time_ns()
+            if stamped:
+                self._last_stamp = header_stamp_ns(data)
+            # headerless messages take the last stamp seen, as in the recorder's bags
+            log_time = self._last_stamp if self._last_stamp is not None else time.time_ns()
             channel.log(bytes(data), log_time=log_time)
             self.counts[name] += 1
 

@@ -155,7 +155,11 @@ class SafetyMonitor:
         stale_periods: float = 3.0,
         restart_after: float = 1.0,
     ) -> None:
-        for name, value in (('period', period), ('stale_periods', stale_periods)):
+        for name, value in (
+            ('period', period),
+            ('stale_periods', stale_periods),
+            ('restart_after', restart_after),
+        ):
             if not (np.isfinite(value) and value > 0):
                 msg = f'ride safety monitor: {name} = {value} must be positive'
                 raise RideError(msg)
@@ -191,12 +195,16 @@ class SafetyMonitor:
     def update(self, stamp: float, force: FloatArray) -> Status:
         """Take one sample: ``force`` (3,) in g on the passenger axes at ``stamp`` s."""
         force = np.asarray(force, dtype=np.float64).reshape(len(AXES))
-        if np.isfinite(stamp) and stamp < self._stamp - self.restart_after:
+        if not np.isfinite(stamp):
+            self._rejected += 1
+            self._status = self._with(Level.ERROR, f'sample at {stamp} s rejected: not a time')
+            return self._status
+        if stamp < self._stamp - self.restart_after:
             self._start_run()
         if self._origin is None:
             self._origin = float(stamp)
         index = round((float(stamp) - self._origin) / self.period)
-        if not np.isfinite(stamp) or index <= self._last:
+        if index <= self._last:
             self._rejected += 1
             self._status = self._with(
                 Level.ERROR, f'sample at {stamp} s rejected: not after the last one'

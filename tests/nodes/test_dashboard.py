@@ -182,3 +182,33 @@ def test_dashboard_serves_only_its_files(ros_context) -> None:
         assert json.loads(fetch(base + '/state.json'))['level'] is None
     finally:
         dashboard.destroy_node()
+
+
+def test_dashboard_lets_a_stalled_browser_go(ros_context) -> None:
+    dashboard = DashboardNode(context=ros_context, parameter_overrides=[Parameter('port', value=0)])
+    try:
+        client, _ = dashboard.connect()
+        for _ in range(150):  # nobody reads: the node must never wait for this browser
+            dashboard._push()
+        assert not dashboard.is_connected(client)
+    finally:
+        dashboard.destroy_node()
+
+
+def test_dashboard_snapshot_and_updates_never_repeat_a_row() -> None:
+    from kinestream.nodes.dashboard import Stream  # noqa: PLC0415
+
+    stream = Stream('ride', 100)
+    for k in range(5):
+        stream.add(0.01 * k, ['x'], [float(k)])
+    first = stream.take()
+    for k in range(5, 8):
+        stream.add(0.01 * k, ['x'], [float(k)])
+    snapshot = stream.snapshot()  # a browser connecting between two pushes
+    update = stream.take()
+    times = [row[0] for row in snapshot['rows'] + update['rows']]
+    assert times == sorted(set(times))
+    assert len(times) == 8
+    assert first is not None
+    stream.add(0.065, ['x'], [9.0])  # a small step back within the run: dropped
+    assert stream.take() is None  # nothing new to push

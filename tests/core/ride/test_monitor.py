@@ -91,3 +91,17 @@ def test_monitor_starts_a_new_run_when_stamps_go_back() -> None:
     assert status.samples == 1
     assert status.violated_seconds.sum() == 0
     assert monitor.update(0.5 * PERIOD, REST).level is Level.ERROR  # a small step back: rejected
+
+
+@pytest.mark.parametrize('stamp', [np.nan, np.inf])
+def test_monitor_rejects_a_stamp_that_is_not_a_time(stamp: float) -> None:
+    monitor = SafetyMonitor(EAGER_2016, period=PERIOD)
+    status = monitor.update(stamp, REST)
+    assert status.level is Level.ERROR
+    assert status.rejected == 1
+    assert monitor.update(0.0, REST).level is Level.OK  # the stream goes on afterwards
+
+
+def test_monitor_refuses_a_bad_restart_limit() -> None:
+    with pytest.raises(RideError, match='restart_after'):
+        SafetyMonitor(EAGER_2016, period=PERIOD, restart_after=-1.0)
