@@ -92,7 +92,8 @@ class Stream:
     def snapshot(self) -> dict[str, Any]:
         """The rows pushed so far, for a browser that connects (the rest come next)."""
         rows = [] if self.reset else list(self.samples)[: len(self.samples) - len(self.pending)]
-        return {'stream': self.name, 'labels': self.labels, 'rows': rows}
+        history = self.samples.maxlen
+        return {'stream': self.name, 'labels': self.labels, 'rows': rows, 'history': history}
 
     def take(self) -> dict[str, Any] | None:
         """What came since the last take (None if nothing)."""

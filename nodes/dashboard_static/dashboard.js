@@ -14,6 +14,7 @@ const COLOURS = ['#1f77b4', '#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#17becf
                  '#bcbd22', '#ff7f0e', '#7f7f7f', '#393b79', '#637939', '#843c39'];
 const LEVELS = ['OK', 'WARN', 'ERROR'];
 const plots = {};  // stream -> {plot, rows, labels}
+let history = 2000;  // rows kept per plot: the node's own setting, from its snapshots
 
 function seriesOf(stream, labels) {
   return labels.map((label, k) => {
@@ -65,8 +66,8 @@ function show(stream, labels, rows, reset) {
     if (!labels.length) return;
     entry = plots[stream] = make(stream, labels);
   }
-  entry.rows.push(...rows);
-  if (entry.rows.length > 2000) entry.rows.splice(0, entry.rows.length - 2000);
+  entry.rows = entry.rows.concat(rows);
+  if (entry.rows.length > history) entry.rows.splice(0, entry.rows.length - history);
   entry.plot.setData(columns(entry.rows, labels.length + 1));
   entry.holder.dataset.points = String(entry.rows.length);
   document.body.dataset.points = String(
@@ -94,6 +95,7 @@ function connect() {
   source.onerror = () => { status.textContent = 'reconnecting'; document.body.dataset.connected = 'no'; };
   source.addEventListener('snapshot', (event) => {
     const content = JSON.parse(event.data);
+    if (content.history) history = content.history;
     show(content.stream, content.labels, content.rows, true);
   });
   source.addEventListener('update', (event) => {
