@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinestream.core.bag.reader import bag_info, read_decoded
+from kinestream.core.bag.reader import bag_info, header_seconds, read_decoded
 from kinestream.core.errors import BagError
 
 if TYPE_CHECKING:
@@ -63,7 +63,7 @@ def write_table(
 def _stamp(message: Any, log_time: int) -> float:  # noqa: ANN401 - a decoded message
     header = getattr(message, 'header', None)
     if header is not None and hasattr(header, 'stamp'):
-        return float(header.stamp.sec + header.stamp.nanosec * 1e-9)
+        return header_seconds(message)
     return log_time * 1e-9
 
 

@@ -17,9 +17,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from kinestream.core.bag.reader import read_messages
+from kinestream.core.bag.reader import header_seconds, read_messages
 from kinestream.core.cdr import deserialize
 from kinestream.core.errors import BagError
+from kinestream.core.info import runs
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -77,7 +78,7 @@ def read_muscle_forces(bag: Path, *, topic: str = TOPIC) -> MuscleRecording:
     return MuscleRecording(
         method=str(messages[0].method),
         names=names,
-        times=np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in messages]),
+        times=np.array([header_seconds(m) for m in messages]),
         forces=np.array([m.force for m in messages], dtype=np.float64).reshape(-1, len(names)),
         activations=np.array([m.activation for m in messages], dtype=np.float64).reshape(
             -1, len(names)
@@ -126,9 +127,7 @@ def _spans(times: FloatArray, flagged: npt.NDArray[np.bool_]) -> list[tuple[floa
     if not flagged.any():
         return []
     half = float(np.median(np.diff(times))) / 2 if len(times) > 1 else 0.005
-    edges = np.diff(np.concatenate([[0], flagged.astype(np.int8), [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
-    return [(times[a] - half, times[b] + half) for a, b in zip(starts, ends, strict=True)]
+    return [(times[a] - half, times[a + n - 1] + half) for a, n in runs(flagged)]
 
 
 def write_report(

@@ -29,10 +29,10 @@ import numpy as np
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from kinestream.core.bag.reader import bag_info, read_decoded, read_messages
+from kinestream.core.bag.reader import bag_info, header_seconds, read_decoded, read_messages
 from kinestream.core.bag.summary import bag_summary
 from kinestream.core.errors import BagError
-from kinestream.core.info import stream_stats
+from kinestream.core.info import runs, stream_stats
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -60,10 +60,6 @@ def _messages(bag: Path, topic: str) -> list[Any]:
     return [message for _, _, message in read_decoded(bag, topics=[topic])]
 
 
-def _stamp(message: Any) -> float:  # noqa: ANN401 - a rosbags message with a header
-    return float(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
-
-
 def _save(figure: Figure, path: Path) -> Path:
     with path.open('xb') as stream:
         figure.savefig(stream, format='png', dpi=110)
@@ -77,7 +73,7 @@ def markers_section(bag: Path, out: Path) -> Section | None:
         return None
     labels = list(frames[0].labels)
     valid = np.array([np.asarray(f.valid, dtype=bool) for f in frames])
-    times = np.array([_stamp(f) for f in frames])
+    times = np.array([header_seconds(f) for f in frames])
     figure = Figure(figsize=(12, 0.12 * len(labels) + 1.8), layout='constrained')
     ax = figure.subplots()
     ax.imshow(
@@ -117,7 +113,7 @@ def kinematics_section(bag: Path, out: Path) -> Section | None:
             ax.text(0.5, 0.5, 'not recorded', transform=ax.transAxes, ha='center')
             continue
         names = list(messages[0].name)
-        times = np.array([_stamp(m) for m in messages])
+        times = np.array([header_seconds(m) for m in messages])
         values = np.array([getattr(m, field) for m in messages], dtype=np.float64)
         for k, name in enumerate(names):
             ax.plot(times, values[:, k], linewidth=0.8, label=name)
@@ -127,9 +123,8 @@ def kinematics_section(bag: Path, out: Path) -> Section | None:
 
 
 def _shade(ax: Any, times: FloatArray, mask: npt.NDArray[np.bool_], color: str) -> None:  # noqa: ANN401
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-        ax.axvspan(times[start], times[end - 1], color=color, alpha=0.3, linewidth=0)
+    for start, length in runs(mask):
+        ax.axvspan(times[start], times[start + length - 1], color=color, alpha=0.3, linewidth=0)
 
 
 def ride_section(bag: Path, out: Path) -> Section | None:
@@ -137,7 +132,7 @@ def ride_section(bag: Path, out: Path) -> Section | None:
     verdicts = [v for v in _messages(bag, '/ride/safety') if not v.stale]
     if not verdicts:
         return None
-    times = np.array([_stamp(v) for v in verdicts])
+    times = np.array([header_seconds(v) for v in verdicts])
     force = np.array([v.acceleration for v in verdicts], dtype=np.float64)
     # each side's allowed level for its binding exposure (the envelope's line now)
     allowed = np.array(

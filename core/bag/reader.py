@@ -105,6 +105,11 @@ def read_messages(
             raise BagError(msg) from err
 
 
+def header_seconds(message: Any) -> float:  # noqa: ANN401 - a decoded message with a header
+    """The header stamp of a decoded (rosbags or mcap-ros2) message, s."""
+    return float(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
+
+
 def read_decoded(
     bag: Path | str, *, topics: Collection[str] | None = None
 ) -> Iterator[tuple[str, int, Any]]:

@@ -255,7 +255,8 @@ def evaluate(envelope: Envelope, force: FloatArray, period: float) -> Verdict:
     longest = table.shape[1] - 1
     first, last = _extents(known, longest)
     length = last - first + 1
-    allowed = np.take_along_axis(table, np.minimum(length, longest), axis=1)
+    capped = np.minimum(length, longest)
+    allowed = np.take_along_axis(table, capped, axis=1)
     margins = np.where(invalid, np.inf, allowed - known)
     worst = np.argmin(margins, axis=1)
     pick = worst[:, None]
@@ -275,6 +276,6 @@ def evaluate(envelope: Envelope, force: FloatArray, period: float) -> Verdict:
         violated=(np.cumsum(steps[:, :count], axis=1) > 0).T,
         margin=np.take_along_axis(margins, pick, axis=1)[:, 0],
         level=np.take_along_axis(known, pick, axis=1)[:, 0],
-        exposure=np.take_along_axis(np.minimum(length, longest), pick, axis=1)[:, 0] * period,
+        exposure=np.take_along_axis(capped, pick, axis=1)[:, 0] * period,
         invalid=np.asarray(invalid[: len(AXES)].any(axis=0)),
     )

@@ -138,16 +138,7 @@ class RideFitness:
 
         """
         motion = profile_motion(self.geometry, profile, self.times, frame_orders=1)
-        velocity = motion.velocity()
-        speed = np.array(
-            [
-                np.count_nonzero(velocity[:, 0] > SPEED),
-                np.count_nonzero(velocity[:, 0] < -SPEED),
-                np.count_nonzero(velocity[:, 2] > SPEED),
-                np.count_nonzero(velocity[:, 2] < -SPEED),
-            ],
-            dtype=np.float64,
-        )
+        speed = speed_counts(motion.velocity())
         # the source's signal: R^T (a + g), g = (0, 0, -9.8): "gravity" +9.8 up in a - gravity
         source = motion.specific_force(np.array([0.0, 0.0, SOURCE_G]), unit=SOURCE_G)
         if self.envelope is None:
@@ -159,6 +150,19 @@ class RideFitness:
         jerk = float(np.abs(spline(self._jerk_times, 1)).sum() / (DURATION * 3))
         total = float(SPEED_WEIGHTS @ speed) + UNSAFE_WEIGHT * unsafe + JERK_WEIGHT * jerk
         return Fitness(total=total, speed=speed, unsafe=unsafe, jerk=jerk)
+
+
+def speed_counts(velocity: FloatArray) -> FloatArray:
+    """(4,) samples of seat velocity (N, 3), m/s, above +SPEED and below -SPEED on x, then on z."""
+    return np.array(
+        [
+            np.count_nonzero(velocity[:, 0] > SPEED),
+            np.count_nonzero(velocity[:, 0] < -SPEED),
+            np.count_nonzero(velocity[:, 2] > SPEED),
+            np.count_nonzero(velocity[:, 2] < -SPEED),
+        ],
+        dtype=np.float64,
+    )
 
 
 def _source_unsafe(violated: npt.NDArray[np.bool_]) -> float:

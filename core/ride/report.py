@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinestream.core.ride.envelope import EAGER_2016, Envelope, evaluate, sides
-from kinestream.core.ride.fitness import SPEED
+from kinestream.core.ride.fitness import speed_counts
 from kinestream.core.ride.monitor import SIDES
 
 if TYPE_CHECKING:
@@ -121,18 +121,7 @@ def ride_report(
     signal = sides(force)
     levels = envelope.levels
     time_above = (signal[:, None, :] >= levels[:, :, None]).sum(axis=2) * period
-    velocity = motion.velocity()
-    fun = (
-        np.array(
-            [
-                np.count_nonzero(velocity[:, 0] > SPEED),
-                np.count_nonzero(velocity[:, 0] < -SPEED),
-                np.count_nonzero(velocity[:, 2] > SPEED),
-                np.count_nonzero(velocity[:, 2] < -SPEED),
-            ]
-        )
-        * period
-    )
+    fun = speed_counts(motion.velocity()) * period
     jerk = np.abs(motion.felt_jerk(gravity))
     return RideReport(
         duration=float(motion.times[-1] - motion.times[0]),
