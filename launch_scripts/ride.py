@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                 'period': args.period,
                 'envelope': args.envelope,
                 'stale_periods': stale,
+                'wait_for_subscribers': 1 if args.record else 0,
             }
         },
     )

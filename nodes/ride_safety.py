@@ -20,7 +20,9 @@ start to the publication of the verdict.
 Parameters: ``envelope`` (``eager2016``: Eager, Pendrill and Reistad 2016;
 ``source``: the WINX source's 1.5 s limits), ``period`` (the stream's sample
 period, s, 0.01 by default), ``warn_margin`` (g, 0.5), ``stale_periods``
-(3), ``diagnostics_period`` (s, 0.5).
+(3), ``diagnostics_period`` (s, 0.5), ``wait_for_subscribers`` and
+``wait_timeout`` (hold the verdicts until that many subscribers:
+:mod:`kinestream.nodes.gate`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from kinestream.core.ride.envelope import EAGER_2016
 from kinestream.core.ride.fitness import SOURCE_ENVELOPE
 from kinestream.core.ride.monitor import SIDES, Level, SafetyMonitor, Status
 from kinestream.core.ride.seat import STANDARD_GRAVITY
+from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, stamp_seconds
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import RideSafety
@@ -81,6 +84,13 @@ class RideSafetyNode(Node):
         self._level: Level | None = None
         self._safety = self.create_publisher(RideSafety, 'ride/safety', OUTPUT_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        # verdicts wait for their subscribers (a recorder) as the other derived topics do
+        self._gate = SubscriberGate(
+            self,
+            [self._safety],
+            wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
         self.create_subscription(AccelStamped, 'ride/seat_accel', self._on_sample, INPUT_QOS)
         self.create_timer(max(self.period, 0.001), self._watchdog)
         self.create_timer(diagnostics_period, self._publish_diagnostics)
@@ -96,7 +106,7 @@ class RideSafetyNode(Node):
         status = self.monitor.update(stamp_seconds(message.header), force)
         safety = self._message(status, force)
         safety.processing_time = time.perf_counter() - started
-        self._safety.publish(safety)
+        self._gate.publish(self._safety, safety)
         self._latencies[self._processed % LATENCIES] = safety.processing_time
         self._processed += 1
         if status.level is not self._level:
@@ -111,7 +121,7 @@ class RideSafetyNode(Node):
         was_stale = self.monitor.status.stale
         status = self.monitor.check(now)
         if status.stale and not was_stale:
-            self._safety.publish(self._message(status, np.full(3, np.nan)))
+            self._gate.publish(self._safety, self._message(status, np.full(3, np.nan)))
             self._publish_diagnostics()
 
     def _message(self, status: Status, force: np.ndarray) -> RideSafety:
