@@ -70,6 +70,7 @@ bench: setup
 	-$(MAKE) --no-print-directory $(VENV)-opensim/.ok
 	$(PY) bench/replay_record.py
 	$(PY) bench/inverse_dynamics.py
+	$(PY) bench/inverse_kinematics.py
 	$(PY) bench/static_optimization.py
 	$(PY) bench/music.py
 	$(PY) bench/ride.py

@@ -44,12 +44,15 @@ def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
     return min(times)
 
 
-def opensim_run(script: str, folder: Path = FOLDER) -> dict[str, object] | None:
-    """Run a bench script in the OpenSim venv on ``folder``: its JSON line, None without OpenSim."""
+def opensim_run(script: str, folder: Path = FOLDER, *extra: Path) -> dict[str, object] | None:
+    """Run a bench script in the OpenSim venv on ``folder`` (and ``extra`` arguments).
+
+    Its JSON line, None without OpenSim.
+    """
     if not OPENSIM_PYTHON.exists():
         return None
     result = subprocess.run(
-        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / script), str(folder)],
+        [str(OPENSIM_PYTHON), str(ROOT / 'bench' / script), str(folder), *map(str, extra)],
         capture_output=True,
         text=True,
         check=False,
@@ -75,7 +78,7 @@ def main() -> int:
     tool_s = best_of(tool)
     trajectory = smoothed_trajectory(multibody, read_table(FOLDER / 'subject01_walk1_ik.mot'))
     keep = (trajectory.times >= 0.4 - 1e-9) & (trajectory.times <= 1.6 + 1e-9)
-    applied = body_loads(loads, trajectory.times[keep])
+    applied = body_loads(loads, multibody, trajectory.q[keep], trajectory.times[keep])
     rnea_s = best_of(
         lambda: inverse_dynamics(
             multibody, trajectory.q[keep], trajectory.u[keep], trajectory.udot[keep], applied

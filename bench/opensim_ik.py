@@ -1,8 +1,12 @@
-"""Run OpenSim's InverseKinematicsTool on subject01 walk1, every model marker weighted 1.
+"""Run OpenSim's InverseKinematicsTool on subject01 walk1.
+
+    opensim_ik.py FOLDER            every model marker weighted 1, 0-2.5 s
+    opensim_ik.py FOLDER SETUP      the setup file's tasks, weights and time range
 
 Runs in the interpreter of a separate venv that has the opensim package (see
-bench/inverse_dynamics.py); prints one JSON line: seconds, frames, and the
-coordinates (rad, m) of every frame in the model's coordinate order.
+bench/inverse_dynamics.py); the model is FOLDER/OutputReference/subject01_simbody.osim
+either way. Prints one JSON line: OpenSim's version, seconds, frames, times,
+and the coordinates (rad, m) of every frame in the model's coordinate order.
 """
 
 import json
@@ -14,10 +18,7 @@ from pathlib import Path
 import opensim as osim
 
 
-def main() -> int:
-    folder = Path(sys.argv[1])
-    model = osim.Model(str(folder / 'OutputReference' / 'subject01_simbody.osim'))
-    model.initSystem()
+def equal_weights_tool(folder: Path, model: osim.Model) -> osim.InverseKinematicsTool:
     tasks = osim.IKTaskSet()
     markers = model.getMarkerSet()
     for i in range(markers.getSize()):
@@ -25,14 +26,28 @@ def main() -> int:
         task.setName(markers.get(i).getName())
         task.setWeight(1.0)
         tasks.cloneAndAppend(task)
+    tool = osim.InverseKinematicsTool()
+    tool.set_IKTaskSet(tasks)
+    tool.setMarkerDataFileName(str(folder / 'subject01_walk1.trc'))
+    tool.setStartTime(0.0)
+    tool.setEndTime(2.5)
+    return tool
+
+
+def main() -> int:
+    folder = Path(sys.argv[1])
+    model = osim.Model(str(folder / 'OutputReference' / 'subject01_simbody.osim'))
+    model.initSystem()
+    if len(sys.argv) > 2:
+        setup = Path(sys.argv[2]).resolve()
+        tool = osim.InverseKinematicsTool(str(setup), False)
+        tool.setMarkerDataFileName(str(setup.parent / tool.getMarkerDataFileName()))
+    else:
+        tool = equal_weights_tool(folder, model)
     with tempfile.TemporaryDirectory() as out:
-        tool = osim.InverseKinematicsTool()
         tool.setModel(model)
-        tool.set_IKTaskSet(tasks)
-        tool.setMarkerDataFileName(str(folder / 'subject01_walk1.trc'))
-        tool.setStartTime(0.0)
-        tool.setEndTime(2.5)
         tool.setOutputMotionFileName(str(Path(out) / 'ik.mot'))
+        tool.setResultsDir(out)
         tool.set_report_errors(False)
         start = time.perf_counter()
         tool.run()
@@ -50,8 +65,10 @@ def main() -> int:
         print(
             json.dumps(
                 {
+                    'version': osim.GetVersion(),
                     'seconds': seconds,
                     'frames': table.getNumRows(),
+                    'times': list(table.getIndependentColumn()),
                     'labels': labels,
                     'coordinates': [
                         coordinates.get(i).getName() for i in range(coordinates.getSize())

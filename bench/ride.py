@@ -2,10 +2,14 @@
 
 Prints:
 1. one fitness evaluation of a 180 s ride at 0.2 s (the source's criterion and
-   the full envelope's), fastest of several; target <= 5 ms;
+   the full envelope's), fastest of several; target <= 5 ms; and the source
+   optimum's terms under both;
 2. kinematics plus monitor offline over a 180 s ride at 100 Hz and 1 kHz
    (seat motion by jets, then the envelope's verdict), as a multiple of real
-   time; target >= 1000x; and the online monitor's cost per sample in-process;
+   time; target >= 1000x; the source optimum's verdict at 100 Hz (time beyond
+   the envelope on some side, each sample once, and per side; the vertical
+   load's mean and its longest continuous runs); and the online monitor's
+   cost per sample in-process;
 3. the monitor node judging a 1 kHz stream in real time (ride.py graph with
    recorder, 20 s): its per-sample processing time (receipt to publish, as
    each RideSafety message reports it), p50, p99, max; target p99 <= 1 ms;
@@ -34,7 +38,7 @@ from kinestream.core.cdr import deserialize
 from kinestream.core.ride.dynamics import Stabilisation, inverse_dynamics, simulate
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.fitness import envelope_fitness, source_fitness
-from kinestream.core.ride.monitor import SafetyMonitor
+from kinestream.core.ride.monitor import SIDES, SafetyMonitor
 from kinestream.core.ride.multibody import ride_model
 from kinestream.core.ride.optimisation import optimise, sensitivity
 from kinestream.core.ride.parameters import PROFILE_PARAMETERS, Winx, load_winx
@@ -62,7 +66,7 @@ def fastest(function: Callable[[], object], repeats: int = REPEATS) -> float:
 
 
 def fitness_section(winx: Winx) -> None:
-    print('1. fitness of a 180 s ride sampled every 0.2 s (901 samples)')
+    print('1. fitness of a 180 s ride sampled every 0.2 s (900 samples, t = 0.2 .. 180 s)')
     for label, fitness in (
         ('source criterion', source_fitness(winx.geometry)),
         ('full envelope', envelope_fitness(winx.geometry)),
@@ -70,6 +74,11 @@ def fitness_section(winx: Winx) -> None:
         vector = winx.optimum.vector
         seconds = fastest(lambda f=fitness, x=vector: f(x))
         print(f'   {label:17s} {seconds * 1e3:6.2f} ms   (target <= 5 ms: {5e-3 / seconds:.1f}x)')
+        terms = fitness.terms(winx.optimum)
+        print(
+            f'     source optimum: fitness {terms.total:.4f}, unsafe {terms.unsafe:g} samples '
+            f'= {terms.unsafe_seconds:.1f} s (fun {terms.fun_seconds.round(1).tolist()} s)'
+        )
 
 
 def offline_section(winx: Winx) -> None:
@@ -86,6 +95,7 @@ def offline_section(winx: Winx) -> None:
             f'   {rate:5d} Hz: {seconds * 1e3:7.1f} ms = {180.0 / seconds:8.0f}x real time '
             f'(target >= 1000x)'
         )
+    verdict_section(winx)
     t = times(20.0, 0.001, start=0.0)
     force = profile_motion(winx.geometry, winx.optimum, t).specific_force(winx.inertia.gravity)
     monitor = SafetyMonitor(EAGER_2016, period=0.001)
@@ -98,6 +108,43 @@ def offline_section(winx: Winx) -> None:
         f'   online monitor in-process, 1 kHz: {np.median(costs) * 1e6:.0f} us median, '
         f'p99 {np.percentile(costs, 99) * 1e6:.0f} us per sample'
     )
+
+
+def verdict_section(winx: Winx) -> None:
+    period = 0.01
+    t = times(180.0, period, start=0.0)
+    force = profile_motion(winx.geometry, winx.optimum, t, frame_orders=1).specific_force(
+        winx.inertia.gravity
+    )
+    verdict = evaluate(EAGER_2016, force, period)
+    sides = ', '.join(
+        f'{side} {seconds:.2f} s'
+        for side, seconds in zip(SIDES, verdict.violated_seconds, strict=True)
+        if seconds > 0
+    )
+    print(
+        f'   source optimum at 100 Hz: beyond the envelope {verdict.beyond_seconds:.2f} s of '
+        f'180 on some side (each sample once); per side {sides} '
+        f'(sum {verdict.violated_seconds.sum():.2f} s)'
+    )
+    vertical = force[:, 2]
+    window = round(12.0 / period)
+    means = np.convolve(vertical, np.ones(window) / window, mode='valid')
+    runs = ', '.join(
+        f'>= {level:g} g {longest_run(vertical >= level) * period:.2f} s' for level in (2.0, 2.5)
+    )
+    print(
+        f'   vertical load: mean {vertical.mean():.2f} g, 12 s means '
+        f'{means.min():.2f}..{means.max():.2f} g; longest continuous runs {runs}; '
+        f'z+ margin {verdict.margin[2]:+.2f} g (at {verdict.level[2]:.2f} g for '
+        f'{verdict.exposure[2]:.2f} s)'
+    )
+
+
+def longest_run(mask: np.ndarray) -> int:
+    """Samples in the longest run of true values of ``mask`` (N,)."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max(initial=0))
 
 
 def node_section() -> None:
@@ -215,11 +262,6 @@ def optimisation_section(winx: Winx) -> None:
                 f'unsafe {terms.unsafe_seconds:.1f} s, jerk {terms.jerk:.0f}); '
                 f'{optimum.evaluations} evaluations, {time.perf_counter() - started:.1f} s'
             )
-    full = envelope_fitness(winx.geometry).terms(winx.optimum)
-    print(
-        f'   the source optimum under the full envelope: unsafe {full.unsafe_seconds:.1f} s '
-        '(all sides)'
-    )
     result = sensitivity(source, winx.optimum, winx.bounds, samples=200)
     print('   sensitivity around the source optimum (200 draws each, 5% of the range):')
     for k, name in enumerate(PROFILE_PARAMETERS):

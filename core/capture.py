@@ -179,7 +179,10 @@ def windowed_sampling(
 
     Frame i holds the samples with ``t_i - h/2 <= t < t_{i+1} - h/2``, h the
     sample period, so that times rounded in the file still land in their
-    frame. Samples before the first frame or after the last are left out.
+    frame. Samples before the first frame or after the last are left out, but
+    for those that interpolating at the end frames needs: the first frame also
+    holds the last sample before it, the last frame the first sample at or
+    after its time, when the signal has them.
     """
     if sample_times.shape[0] < 2:  # noqa: PLR2004 - a rate needs two samples
         msg = 'a sub-sampled signal needs at least two samples'
@@ -191,6 +194,11 @@ def windowed_sampling(
     half = 0.5 / rate
     edges = np.append(frame_times, frame_times[-1] + point_period) - half
     offsets = np.searchsorted(sample_times, edges, side='left').astype(np.int64)
+    n_samples = sample_times.shape[0]
+    if 0 < offsets[0] < n_samples and sample_times[offsets[0]] > frame_times[0]:
+        offsets[0] -= 1
+    if 0 < offsets[-1] < n_samples and sample_times[offsets[-1] - 1] < frame_times[-1]:
+        offsets[-1] += 1
     first, last = int(offsets[0]), int(offsets[-1])
     kept = slice(first, last)
     return SubSampling(rate=rate, times=sample_times[kept], offsets=offsets - first), kept

@@ -22,6 +22,7 @@ from kinestream.core.model.external_loads import ExternalLoads, body_loads
 if TYPE_CHECKING:
     import numpy.typing as npt
 
+    from kinestream.core.model.external_loads import Interpolation
     from kinestream.core.model.multibody import Multibody
     from kinestream.core.opensim_files import Table
 
@@ -78,13 +79,27 @@ def run_inverse_dynamics(
     cutoff: float | None = DEFAULT_CUTOFF,
     start: float = -np.inf,
     end: float = np.inf,
+    grf: Table | None = None,
+    interpolation: Interpolation = 'spline',
 ) -> tuple[FloatArray, FloatArray]:
-    """Times (F,) and generalized forces (F, n) of a trial, between ``start`` and ``end`` s."""
+    """Times (F,) and generalized forces (F, n) of a trial, between ``start`` and ``end`` s.
+
+    ``loads``: an ExternalLoads file, whose data come from ``grf`` or its own
+    datafile, interpolated as ``interpolation`` says (OpenSim's spline by
+    default; ``linear`` as a stream does), or loads already at the frames.
+    """
     trajectory = smoothed_trajectory(multibody, table, cutoff=cutoff)
     keep = in_range(trajectory.times, start, end)
     times = trajectory.times[keep]
     if isinstance(loads, ExternalLoads):
-        applied = body_loads(loads, times)
+        applied = body_loads(
+            loads,
+            multibody,
+            trajectory.q[keep],
+            times,
+            table=grf,
+            interpolation=interpolation,
+        )
     else:
         applied = [
             BodyLoad(b.body, b.force[keep], b.point[keep], b.torque[keep]) for b in (loads or [])

@@ -74,7 +74,11 @@ def force_plate_frame(capture: Capture, index: int, frame_id: str) -> bytes:
         raise ValueError(msg)
     window = plates.sampling.frame(index)
     samples = window.stop - window.start
-    first = float(plates.sampling.times[window.start] if samples else capture.frame_times[index])
+    times = plates.sampling.times[window]
+    first = float(times[0] if samples else capture.frame_times[index])
+    # off the grid of the stamp and the rate (rounded times in a table): each sample's time
+    grid = first + np.arange(samples) / plates.sampling.rate
+    uniform = bool(np.abs(times - grid).max(initial=0.0) <= 1e-9)  # noqa: PLR2004 - 1 ns
     plate_type = _t('kinestream_msgs/msg/ForcePlate')
     return serialize(
         _t(FORCE_PLATE_FRAME)(
@@ -82,6 +86,7 @@ def force_plate_frame(capture: Capture, index: int, frame_id: str) -> bytes:
             frame_index=index,
             sample_rate=plates.sampling.rate,
             samples=samples,
+            sample_times=np.zeros(0) if uniform else _flat(times),
             plates=[
                 plate_type(
                     name=p.name,

@@ -14,13 +14,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinestream.core.dynamics import BodyLoad
 from kinestream.core.errors import ModelError
+from kinestream.core.model.external_loads import ExternalForce, LoadSamples, applied_loads
+from kinestream.core.model.osim import GROUND
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
     import numpy.typing as npt
+
+    from kinestream.core.capture import ForcePlates
+    from kinestream.core.dynamics import BodyLoad
 
     FloatArray = npt.NDArray[np.float64]
 
@@ -29,7 +33,8 @@ if TYPE_CHECKING:
 class PlateSamples:
     """One plate over S samples: times (S,) s, force (S, 3) N, moment (S, 3) N m about ``point``.
 
-    ``cop``: (S, 3) centre of pressure, m, NaN where the plate is unloaded (optional).
+    ``cop``: (S, 3) centre of pressure, m, NaN where the plate is unloaded (optional);
+    ``free_moment``: (S, 3) free moment about it, N m (optional).
     """
 
     name: str
@@ -38,6 +43,7 @@ class PlateSamples:
     moment: FloatArray
     point: FloatArray
     cop: FloatArray | None = None
+    free_moment: FloatArray | None = None
 
 
 def reference_point(plate_type: int, corners: FloatArray) -> FloatArray:
@@ -84,33 +90,64 @@ def assign_by_proximity(
     return assignment
 
 
+def plate_force(plate: PlateSamples, body: str) -> LoadSamples:
+    """A plate's samples as a force on ``body``: its force at its reference point, its moment."""
+    external = ExternalForce(
+        name=plate.name,
+        body=body,
+        force_frame=GROUND,
+        point_frame=GROUND,
+        force='force',
+        point='point',
+        torque='moment',
+    )
+    return LoadSamples(
+        external=external,
+        times=plate.times,
+        force=plate.force,
+        point=np.broadcast_to(plate.point, plate.force.shape),
+        torque=plate.moment,
+    )
+
+
+def external_force(plate: PlateSamples, external: ExternalForce) -> LoadSamples:
+    """The samples of a plate streamed for an ExternalForce (its force, point and torque).
+
+    See :func:`~kinestream.core.model.external_loads.external_force_plates`: the
+    centre of pressure carries the point, the free moment the torque.
+    """
+    torque = plate.free_moment if plate.free_moment is not None else np.zeros_like(plate.force)
+    return LoadSamples(
+        external=external,
+        times=plate.times,
+        force=plate.force,
+        point=plate.cop if external.point else None,
+        torque=torque,
+    )
+
+
 def plate_loads(
     plates: Sequence[PlateSamples], assignment: Mapping[str, str], times: FloatArray
 ) -> list[BodyLoad]:
-    """Loads at ``times`` (F,) of the assigned plates; zero outside a plate's samples.
+    """Loads at ``times`` (F,) of the assigned plates, interpolated linearly; zero outside.
 
     Plates without a body in ``assignment`` are left out (the caller reports them).
     """
-    loads = []
-    for plate in plates:
-        body = assignment.get(plate.name)
-        if body is None or plate.times.size == 0:
-            continue
-        inside = (times >= plate.times[0]) & (times <= plate.times[-1])
-        force = np.stack(
-            [np.interp(times, plate.times, plate.force[:, k]) for k in range(3)], axis=1
+    forces = [plate_force(p, assignment[p.name]) for p in plates if p.name in assignment]
+    return applied_loads(forces, times, interpolation='linear')[0]
+
+
+def capture_plates(plates: ForcePlates) -> list[PlateSamples]:
+    """The plates of a capture as whole-trial samples, each about its reference point."""
+    return [
+        PlateSamples(
+            name=plate.name,
+            times=plates.sampling.times,
+            force=plate.force,
+            moment=plate.moment,
+            point=reference_point(plate.type, plate.corners),
+            cop=np.where(plate.cop_valid[:, None], plate.center_of_pressure, np.nan),
+            free_moment=plate.free_moment,
         )
-        moment = np.stack(
-            [np.interp(times, plate.times, plate.moment[:, k]) for k in range(3)], axis=1
-        )
-        force[~inside] = 0.0
-        moment[~inside] = 0.0
-        loads.append(
-            BodyLoad(
-                body=body,
-                force=force,
-                point=np.broadcast_to(plate.point, force.shape).copy(),
-                torque=moment,
-            )
-        )
-    return loads
+        for plate in plates.plates
+    ]

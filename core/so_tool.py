@@ -25,7 +25,7 @@ from kinestream.core.recruitment import QUADRATIC, StaticOptimization
 if TYPE_CHECKING:
     import numpy.typing as npt
 
-    from kinestream.core.model.external_loads import ExternalLoads
+    from kinestream.core.model.external_loads import ExternalLoads, Interpolation
     from kinestream.core.opensim_files import Table
     from kinestream.core.recruitment import Criterion, Recruiter, Solution
 
@@ -126,8 +126,14 @@ def run_static_optimization(
     step_interval: int = 1,
     start: float = -np.inf,
     end: float = np.inf,
+    grf: Table | None = None,
+    interpolation: Interpolation = 'spline',
 ) -> TrialRecruitment:
-    """Recruit every ``step_interval``-th frame of ``table`` in [start, end] s, and the last one."""
+    """Recruit every ``step_interval``-th frame of ``table`` in [start, end] s, and the last one.
+
+    The external loads' data come from ``grf`` or their own datafile,
+    interpolated as ``interpolation`` says (OpenSim's spline by default).
+    """
     multibody = optimization.paths.multibody
     trajectory = smoothed_trajectory(multibody, table, cutoff=cutoff)
     inside = np.flatnonzero(in_range(trajectory.times, start, end))
@@ -136,7 +142,11 @@ def run_static_optimization(
         chosen = np.append(chosen, inside[-1])
     times = trajectory.times[chosen]
     q, u, udot = trajectory.q[chosen], trajectory.u[chosen], trajectory.udot[chosen]
-    applied = body_loads(loads, times) if loads is not None else []
+    applied = (
+        body_loads(loads, multibody, q, times, table=grf, interpolation=interpolation)
+        if loads is not None
+        else []
+    )
     tau = inverse_dynamics(multibody, q, u, udot, applied)
     solutions = [optimization.solve(q[k], u[k], tau[k]) for k in range(len(times))]
     return stack_solutions(times, q, u, tau, solutions)

@@ -10,7 +10,8 @@ r"""Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim d
                       [--actuators XML] [--report PNG]]
 
 With --trc: markers and ground reactions replayed, inverse kinematics node
-(causal derivatives, a lag of (window - 1) / 2 frames), inverse dynamics node.
+(causal derivatives, a lag of (window - 1) / 2 frames; --ik-setup XML gives it
+an OpenSim IK setup's marker weights and coordinate tasks), inverse dynamics node.
 With --coordinates (ID from OpenSim IK results): the coordinates are smoothed
 and differentiated as OpenSim's tool does and replayed with the ground
 reactions on their timeline. Either way /dynamics/joint_torques is recorded.
@@ -56,6 +57,7 @@ from kinestream.core.recruitment import Polynomial
 from kinestream.core.so_tool import load_static_optimization
 from kinestream.launch.muscle_report import report
 from kinestream.launch.processes import (
+    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
@@ -63,8 +65,16 @@ from kinestream.launch.processes import (
 
 DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1].parent / 'shared' / 'data'))
 TORQUES = '/dynamics/joint_torques'
+RESIDUALS = '/dynamics/residuals'
 KINEMATICS = '/kinematics/joint_kinematics'
+STATES = '/kinematics/joint_states'
+SKELETON = '/kinematics/skeleton'
+MARKERS = '/mocap/markers'
+PLATES = '/mocap/force_plates'
+ANALOGS = '/mocap/analogs'
+ENVELOPES = '/emg/envelopes'
 MUSCLES = '/muscles/forces'
+DIAGNOSTICS = '/diagnostics'
 MUSCLE_METHODS = ('polynomial', 'minmax', 'music')
 
 
@@ -82,18 +92,25 @@ def compare(bag: str, reference: str) -> float:
         print(f'{reference}: no frame in common with the recording')
         return float('nan')
     names = list(rows[0][1].name)
+    unknown = sum(not np.isfinite(state.effort).all() for _, state in rows)
     worst = 0.0
-    print(f'largest difference to {reference} over {len(rows)} frames:')
+    print(f'largest difference to {reference} over {len(rows) - unknown} frames:')
     for i, name in enumerate(names):
         column = next((c for c in (f'{name}_moment', f'{name}_force') if c in table.columns), None)
         if column is None:
             continue
-        error = max(
-            abs(state.effort[i] - table.data[row, table.columns.index(column)])
-            for row, state in rows
+        error = float(
+            np.nanmax(
+                [
+                    abs(state.effort[i] - table.data[row, table.columns.index(column)])
+                    for row, state in rows
+                ]
+            )
         )
         worst = max(worst, error)
         print(f'  {name:<20} {error:10.4f}')
+    if unknown:
+        print(f'{unknown} frames with NaN torques (invalid kinematics) left out')
     print(f'largest torque difference: {worst:.4f} N m (N)')
     return worst
 
@@ -165,6 +182,11 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         '--calibration-step', type=int, default=20, help='calibrate on every Nth frame'
     )
     parser.add_argument('--window', type=int, default=9, help='IK derivative window, frames (odd)')
+    parser.add_argument(
+        '--ik-setup',
+        default='',
+        help='OpenSim IK setup (.xml): marker weights, coordinate tasks and apply flags of the IK',
+    )
     parser.add_argument(
         '--cutoff', type=float, default=6.0, help='low-pass of --coordinates, Hz (0: none)'
     )
@@ -253,11 +275,19 @@ def main(argv: list[str] | None = None) -> int:
         model['calibration'] = str(calibrate(args))
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
-        'inverse_dynamics': {**model, **assignment, 'wait_for_subscribers': 1},
-        'skeleton': {**model, 'wait_for_subscribers': 1},  # the model's segments, for 3-D views
+        'inverse_dynamics': {**model, **assignment},
+        'skeleton': dict(model),  # the model's segments, for 3-D views
     }
-    derived = [TORQUES, '/dynamics/residuals']
-    consumers = 1  # of the kinematics and torques, besides the recorder
+    # what each node takes and gives: every node waits for the graph's takers of its topics
+    wiring = {
+        'inverse_dynamics': Wiring(
+            node='inverse_dynamics',
+            subscribes=(KINEMATICS, PLATES),
+            publishes=(TORQUES, RESIDUALS),
+        ),
+        'skeleton': Wiring(node='skeleton', subscribes=(STATES,), publishes=(SKELETON,)),
+    }
+    derived = [TORQUES, RESIDUALS]
     if args.muscles:
         extra['muscle_forces'] = {
             **model,
@@ -265,14 +295,14 @@ def main(argv: list[str] | None = None) -> int:
             'p': args.p,
             'actuators': args.actuators,
             'physiology': args.model != CUSTOM,
-            'wait_for_subscribers': 1,
         }
+        wiring['muscle_forces'] = Wiring(
+            node='muscle_forces', subscribes=(KINEMATICS, TORQUES), publishes=(MUSCLES,)
+        )
         if args.muscles == 'music':
             extra['muscle_forces'] |= {'k1': args.density[0], 'k2': args.density[1]}
             prepare_music(args, model)
-        extra['inverse_dynamics']['wait_for_subscribers'] = 2
         derived.append(MUSCLES)
-        consumers = 2
     if args.coordinates:
         source = KINEMATICS
         module, status = 'coordinates_replay', '/kinematics/replay_status'
@@ -280,50 +310,50 @@ def main(argv: list[str] | None = None) -> int:
             'file': args.coordinates,
             'model': args.model,
             'grf': args.grf,
+            'loads': args.loads,
             'cutoff': args.cutoff,
         }
-        # the recorder and the skeleton on the joint states
-        waited = [
-            f'{KINEMATICS}={1 + consumers}',
-            '/mocap/force_plates',
-            '/kinematics/joint_states=2',
-        ]
+        wiring[module] = Wiring(node='coordinate_replay', publishes=(STATES, KINEMATICS, PLATES))
+        streamed = [PLATES]
     else:
-        extra['inverse_kinematics'] = {
-            **model,
-            'window': args.window,
-            'wait_for_subscribers': 1 + consumers,
-        }
-        source = f'/mocap/markers-{args.window - 1}'
-        derived += [KINEMATICS, '/kinematics/joint_states']
+        extra['inverse_kinematics'] = {**model, 'window': args.window, 'ik_setup': args.ik_setup}
+        wiring['inverse_kinematics'] = Wiring(
+            node='inverse_kinematics', subscribes=(MARKERS,), publishes=(STATES, KINEMATICS)
+        )
+        source = f'{MARKERS}-{args.window - 1}'
+        derived += [KINEMATICS, STATES]
         module, status = 'replay', '/mocap/replay_status'
-        parameters = {'file': args.trc or args.c3d, 'grf': args.grf, 'viz_rate': 0.0}
-        waited = ['/mocap/markers', '/mocap/force_plates']
+        parameters = {
+            'file': args.trc or args.c3d,
+            'grf': args.grf,
+            'loads': '' if args.c3d else args.loads,
+            'viz_rate': 0.0,
+        }
+        wiring[module] = Wiring(node='mocap_replay', publishes=(MARKERS, PLATES, ANALOGS))
+        streamed = [MARKERS, PLATES]
         if args.c3d and has_emg(Path(args.c3d)):
             # live EMG envelopes, beside the predicted activations; the raw EMG recorded too
-            extra['emg_envelope'] = {'wait_for_subscribers': 1}
-            derived.append('/emg/envelopes')
-            waited.append('/mocap/analogs=2')
+            extra['emg_envelope'] = {}
+            wiring['emg_envelope'] = Wiring(
+                node='emg_envelope', subscribes=(ANALOGS,), publishes=(ENVELOPES,)
+            )
+            derived.append(ENVELOPES)
+            streamed.append(ANALOGS)
     code = run_stream_graph(
         args,
         module=module,
-        parameters={**parameters, 'wait_for_subscribers': 2, 'wait_topics': waited},
+        parameters=parameters,
         status_topic=status,
         recorder={
             # the pipeline's own topics only: nothing else on the domain gets into the bag
+            # with the nodes' diagnostics: a flagged frame is said in the bag too
             'topics': sorted(
-                {
-                    *derived,
-                    *(w.partition('=')[0] for w in waited),
-                    status,
-                    KINEMATICS,
-                    '/kinematics/joint_states',
-                    '/kinematics/skeleton',
-                }
+                {*derived, *streamed, status, KINEMATICS, STATES, SKELETON, DIAGNOSTICS}
             ),
             'finish_derived': [f'{topic}={source}' for topic in derived],
         },
         nodes=extra,
+        wiring=wiring,
     )
     if code == 0 and args.compare:
         compare(args.record, args.compare)

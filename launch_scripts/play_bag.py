@@ -14,6 +14,7 @@ import sys
 
 from kinestream.core.bag.reader import bag_info
 from kinestream.launch.processes import (
+    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
@@ -40,11 +41,11 @@ def main(argv: list[str] | None = None) -> int:
         parameters={
             'bag': args.bag,
             **topics,
-            **({'wait_topics': args.topics} if args.topics else {}),
         },
         status_topic=STATUS_TOPIC,
         # the played topics only: nothing else on the domain gets into the bag
         recorder={'topics': recorded},
+        wiring={'player': Wiring(node='player', publishes=tuple(recorded))},
     )
 
 

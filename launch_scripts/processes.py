@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Self
 
@@ -27,6 +28,34 @@ if TYPE_CHECKING:
     from types import TracebackType
 
 DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'OFF', 'SYSTEM_DEFAULT')
+RECORDER = 'recorder'
+
+
+@dataclass(frozen=True, slots=True)
+class Wiring:
+    """A node's place in a graph: its name, and the topics (fully qualified) it takes and gives."""
+
+    node: str
+    subscribes: tuple[str, ...] = ()
+    publishes: tuple[str, ...] = ()
+
+
+def wait_nodes(process: str, graph: Mapping[str, Wiring]) -> list[str]:
+    """``topic=node,...``: for each topic of ``process``, the other nodes of ``graph`` that take it.
+
+    What the node waits for before it publishes (:mod:`kinestream.nodes.gate`):
+    its own graph, by name, so that a viewer subscribed first changes nothing.
+    """
+    entries = []
+    for topic in graph[process].publishes:
+        takers = sorted(
+            w.node for name, w in graph.items() if name != process and topic in w.subscribes
+        )
+        if takers:
+            entries.append(f'{topic}={",".join(takers)}')
+    return entries
+
+
 STOP_TIMEOUT = 10.0  # s
 PR_SET_PDEATHSIG = 1  # prctl option, <linux/prctl.h>
 
@@ -205,25 +234,40 @@ def run_stream_graph(
     status_topic: str,
     recorder: Mapping[str, object] | None = None,
     nodes: Mapping[str, Mapping[str, object]] | None = None,
+    wiring: Mapping[str, Wiring] | None = None,
 ) -> int:
     """Run a streaming node (``replay``, ``player``), with a recorder when ``args.record``.
 
     With a recording, the graph is done when the recorder has every message the
     streamer reports and has closed the bag; without, when the streamer finishes.
     ``nodes`` are more node modules to run meanwhile (module: parameters).
+    ``wiring``: what the streamer and each of ``nodes`` publish and take (the
+    recorder takes the topics it records); each node then waits, before it
+    publishes, for the nodes of the graph that take its topics, by name.
     Returns the exit code (130 on Ctrl-C) and prints the bag summary when asked.
     """
+    graph = dict(wiring or {})
+    if args.record and recorder is not None:
+        topics = recorder.get('topics', ())
+        assert isinstance(topics, (list, tuple))  # the launch scripts give a list
+        graph[RECORDER] = Wiring(node=RECORDER, subscribes=tuple(str(t) for t in topics))
+
+    def waits(process: str) -> dict[str, object]:
+        entries = wait_nodes(process, graph) if process in graph else []
+        return {'wait_nodes': entries} if entries else {}
+
     streamer = {
-        'wait_for_subscribers': 1 if args.record else 0,
+        'wait_for_subscribers': 1 if args.record and module not in graph else 0,
         **parameters,
+        **waits(module),
         'rate': args.rate,
         'loop': args.loop,
         'exit_on_finish': not args.record and not args.loop,
     }
-    with NodeProcesses(discovery_range=args.discovery_range) as graph:
+    with NodeProcesses(discovery_range=args.discovery_range) as processes:
         try:
             if args.record:
-                graph.start(
+                processes.start(
                     'recorder',
                     'recorder',
                     {
@@ -234,17 +278,17 @@ def run_stream_graph(
                     },
                 )
             for name, node_parameters in (nodes or {}).items():
-                graph.start(name, name, node_parameters)
+                processes.start(name, name, {**node_parameters, **waits(name)})
             if args.dashboard:
-                graph.start('dashboard', 'dashboard', {'port': args.dashboard})
+                processes.start('dashboard', 'dashboard', {'port': args.dashboard})
             if args.foxglove:
-                graph.start(
+                processes.start(
                     'foxglove_bridge',
                     'foxglove_bridge',
                     {'host': args.foxglove_host, 'port': args.foxglove},
                 )
-            graph.start(module, module, streamer)
-            code = graph.finish(main='recorder' if args.record else module)
+            processes.start(module, module, streamer)
+            code = processes.finish(main=RECORDER if args.record else module)
         except KeyboardInterrupt:
             return 130
     if code == 0 and args.record and args.summary:

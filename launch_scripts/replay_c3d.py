@@ -13,6 +13,7 @@ import argparse
 import sys
 
 from kinestream.launch.processes import (
+    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
@@ -28,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--c3d', required=True, help='capture file: .c3d, or .trc (with --grf)')
     parser.add_argument('--grf', default='', help='ground reaction forces (.mot) for a .trc file')
+    parser.add_argument(
+        '--loads', default='', help='ExternalLoads (.xml) choosing the .mot columns of each force'
+    )
     parser.add_argument('--first-frame', type=int, default=0)
     parser.add_argument('--last-frame', type=int, default=-1)
     add_stream_arguments(parser, rate_help='1 real time, 0 as fast as the subscribers take it')
@@ -38,12 +42,14 @@ def main(argv: list[str] | None = None) -> int:
         parameters={
             'file': args.c3d,
             'grf': args.grf,
+            'loads': args.loads,
             'first_frame': args.first_frame,
             'last_frame': args.last_frame,
         },
         status_topic='/mocap/replay_status',
         # the replay's own topics only: nothing else on the domain gets into the bag
         recorder={'topics': [*MOCAP_TOPICS, '/mocap/replay_status']},
+        wiring={'replay': Wiring(node='mocap_replay', publishes=tuple(MOCAP_TOPICS))},
     )
 
 

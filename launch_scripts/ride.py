@@ -7,9 +7,18 @@
 
 Starts the ride replay and the safety monitor (and a recorder with
 --record). With --record, exits once every sample's verdict is recorded,
-then prints the safety summary: the monitor's last verdict, and the offline
-report of the ride computed again from the recorded joint states (time above
-each level, fun seconds, felt jerk).
+then prints the safety summary: the monitor's last verdict and its time
+beyond the envelope (on some side, a sample counted once, then each side's),
+and the offline report of the ride computed again from the recorded joint
+states (time beyond the envelope and above each level, fun seconds, felt jerk).
+
+The monitor's watchdog counts wall time (:func:`stale_periods`). At rate 0
+the replay goes as fast as its subscribers acknowledge its messages, and
+every 2000 messages of a topic it waits for their acknowledgements
+(``kinestream.nodes.streamer``), which come with the DDS writer's heartbeat
+(every 3 s, Fast DDS's default): the stream then falls silent for up to a
+heartbeat period (1.0 to 2.7 s measured on a 180 s ride at 100 Hz), and the
+watchdog allows :data:`RATE_0_SILENCE` s there.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ from kinestream.core.ride.recording import read_ride
 from kinestream.core.ride.report import ride_report
 from kinestream.core.ride.seat import seat_motion
 from kinestream.launch.processes import (
+    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
@@ -36,6 +46,20 @@ from kinestream.launch.processes import (
 
 RIDE_TOPICS = ['/ride/joint_states', '/ride/seat_accel', '/ride/seat_pose']
 DERIVED = ['/ride/safety', '/diagnostics']
+STALE_SAMPLES = 3.0  # the watchdog's limit in real time: three samples' wall time
+RATE_0_SILENCE = 10.0  # s: the watchdog's limit at rate 0, over a heartbeat period
+
+
+def stale_periods(rate: float, period: float) -> float:
+    """The monitor's watchdog limit for a replay at ``rate``: sample periods of wall time.
+
+    At a rate r > 0 samples come every period / r s of wall time, and the
+    limit is three of those (three periods at rate 1 and faster); at rate 0,
+    :data:`RATE_0_SILENCE` s (module docstring).
+    """
+    if rate > 0:
+        return STALE_SAMPLES / min(rate, 1.0)
+    return RATE_0_SILENCE / period
 
 
 def default_ride() -> str:
@@ -50,19 +74,28 @@ def summary(bag: Path, ride: Path) -> str:
     """The monitor's last verdict and the offline report from the recorded joint states."""
     recording = read_ride(bag)
     winx = load_winx(ride)
+    t = recording.joint_times
+    period = float(np.median(np.diff(t)))
     lines = []
     if recording.verdicts:
         last = recording.verdicts[-1]
-        beyond = ', '.join(
-            f'{side} {t:.2f} s' for side, t in zip(SIDES, last.violated_time, strict=True) if t > 0
+        sides = ', '.join(
+            f'{side} {seconds:.2f} s'
+            for side, seconds in zip(SIDES, last.violated_time, strict=True)
+            if seconds > 0
+        )
+        # the monitor's own count (a sample beyond on some side counts once); a recording made
+        # before RideSafety had it: its verdicts, one per sample
+        beyond = getattr(
+            last,
+            'beyond_time',
+            sum(v.violation for v in recording.verdicts if not v.stale) * period,
         )
         lines.append(
             f'monitor: {["OK", "WARN", "ERROR"][last.level]}: {last.message}; '
-            f'{last.samples} samples, {last.unknown_samples} unknown; '
-            f'beyond the envelope: {beyond or "never"}'
+            f'{last.samples} samples, {last.unknown_samples} unknown; beyond the envelope: '
+            + (f'{beyond:.2f} s on some side ({sides})' if sides else 'never')
         )
-    t = recording.joint_times
-    period = float(np.median(np.diff(t)))
     inner = t[0] + times(t[-1] - t[0], period, start=0.0)
     motion = seat_motion(winx.geometry, sampled_jets(t, recording.driven, inner), inner)
     lines.append(ride_report(motion, winx.inertia.gravity).summary())
@@ -94,8 +127,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error('--duration and --period must be positive')
     if args.record and Path(args.record).exists():
         parser.error(f'--record {args.record}: exists already (a recording is never overwritten)')
-    # at rate 0 samples come in bursts: the watchdog allows a second of silence
-    stale = 3.0 if args.rate > 0 else max(3.0, 1.0 / args.period)
     code = run_stream_graph(
         args,
         module='ride_replay',
@@ -105,13 +136,6 @@ def main(argv: list[str] | None = None) -> int:
             'trajectory': args.trajectory,
             'duration': args.duration,
             'period': args.period,
-            # the monitor (and the recorder) on every topic before the first sample
-            'wait_for_subscribers': 1,
-            'wait_topics': (
-                ['/ride/seat_accel=2', '/ride/joint_states', '/ride/seat_pose']
-                if args.record
-                else ['/ride/seat_accel']
-            ),
         },
         status_topic='/ride/replay_status',
         recorder={
@@ -122,9 +146,15 @@ def main(argv: list[str] | None = None) -> int:
             'ride_safety': {
                 'period': args.period,
                 'envelope': args.envelope,
-                'stale_periods': stale,
-                'wait_for_subscribers': 1 if args.record else 0,
+                'stale_periods': stale_periods(args.rate, args.period),
             }
+        },
+        # the monitor (and the recorder) on every topic before the first sample
+        wiring={
+            'ride_replay': Wiring(node='ride_replay', publishes=tuple(RIDE_TOPICS)),
+            'ride_safety': Wiring(
+                node='ride_safety', subscribes=('/ride/seat_accel',), publishes=tuple(DERIVED)
+            ),
         },
     )
     if code == 0 and args.record:

@@ -4,10 +4,12 @@ The coordinates are smoothed and differentiated as OpenSim's inverse dynamics
 tool does (``cutoff`` Hz, 6 by default; 0 for none), then published frame by
 frame on the file's timeline, so that inverse dynamics can run from OpenSim's
 IK results. With ``grf`` (a ground-reaction .mot), the plates are published
-too, each frame carrying the GRF samples of its interval.
+too, each frame carrying the GRF samples of its interval; with ``loads`` (an
+ExternalLoads .xml, whose datafile stands for ``grf`` when that is empty),
+one plate per ExternalForce, with the columns its identifiers choose.
 
 Parameters: ``file``, ``model`` (.osim: coordinate names and which are
-angles), ``grf``, ``cutoff``, ``rate``, ``loop``, ``first_frame``,
+angles), ``grf``, ``loads``, ``cutoff``, ``rate``, ``loop``, ``first_frame``,
 ``last_frame``, ``start_paused``, ``frame_id`` (default ``ground``),
 ``wait_for_subscribers``, ``wait_topics``, ``wait_timeout``, ``exit_on_finish``.
 
@@ -29,6 +31,11 @@ from kinestream.core.capture import Capture, Markers
 from kinestream.core.errors import KinestreamError
 from kinestream.core.id_tool import smoothed_trajectory
 from kinestream.core.mocap_messages import force_plate_frame
+from kinestream.core.model.external_loads import (
+    external_force_plates,
+    load_samples,
+    read_external_loads,
+)
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.opensim_files import grf_force_plates, read_table
@@ -55,6 +62,7 @@ class CoordinateReplay(StreamingNode):
         file = str(self.declare_parameter('file', '').value)
         model = str(self.declare_parameter('model', '').value)
         grf = str(self.declare_parameter('grf', '').value)
+        loads = str(self.declare_parameter('loads', '').value)
         cutoff = float(self.declare_parameter('cutoff', 6.0).value)
         options = self.declare_stream_options()
         self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
@@ -78,9 +86,9 @@ class CoordinateReplay(StreamingNode):
         )
         self._capture: Capture | None = None
         self._plates = None
-        if grf:
+        if grf or loads:
             self._capture = Capture(
-                source=Path(grf),
+                source=Path(grf or loads),
                 point_rate=1.0 / float(np.median(np.diff(self.times))),
                 first_frame=0,
                 frame_times=self.times,
@@ -89,7 +97,13 @@ class CoordinateReplay(StreamingNode):
                     positions=np.zeros((len(self.times), 0, 3)),
                     residuals=np.zeros((len(self.times), 0)),
                 ),
-                force_plates=grf_force_plates(read_table(grf), self.times),
+                force_plates=external_force_plates(
+                    load_samples(read_external_loads(loads), read_table(grf) if grf else None),
+                    self.times,
+                    source=loads,
+                )
+                if loads
+                else grf_force_plates(read_table(grf), self.times),
                 analogs=None,
             )
             self._plates = self.create_publisher(ForcePlateFrame, 'mocap/force_plates', qos)
@@ -107,7 +121,7 @@ class CoordinateReplay(StreamingNode):
         )
         self.get_logger().info(
             f'{file}: {len(self.times)} frames of {self.multibody.nq} coordinates'
-            f'{", with ground reactions" if grf else ""}; rate {options.rate:g}'
+            f'{", with ground reactions" if self._plates else ""}; rate {options.rate:g}'
         )
         self.streamer.start()
 

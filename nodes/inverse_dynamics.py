@@ -2,22 +2,36 @@
 
 Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
 and ``mocap/force_plates``; each kinematic frame is matched by stamp to the
-plate samples around it (linear interpolation). A frame waits for the plate
-data that covers its time; when the plate stream is silent for
-``plate_timeout`` s (3 by default) while a frame has waited as long, waiting
-frames are solved without ground reactions and
-flagged (logged). Publishes ``dynamics/joint_torques`` (sensor_msgs/JointState
+plate samples around it (linear interpolation: the frame is solved as soon as
+the sample after it has come). A frame waits for the plate data that covers
+its time, unless the plates have stopped: a plate frame without samples more
+than 1.5 sample periods after the last sample says so (a gap that long in the
+data counts as their end, where the offline tools interpolate across it).
+When the plate stream is silent for ``plate_timeout`` s (3 by
+default) while a frame has waited as long, waiting frames are solved without
+ground reactions. Publishes ``dynamics/joint_torques`` (sensor_msgs/JointState
 efforts: N m, N for translations, every coordinate) and ``dynamics/residuals``
 (the root joint's coordinates only: the residual loads).
 
+Flagged, counted, and said on ``/diagnostics`` (status
+``kinestream/inverse_dynamics``, WARN once any): frames solved without ground
+reactions (the plates have no samples at their time, or the stream fell
+silent), and frames whose kinematics are not valid (``valid`` false: their
+derivatives are not to be trusted) or whose kinematics or ground reactions
+are not finite, which are published with
+NaN efforts rather than as if they were good.
+
 Parameters: ``model`` (.osim, or ``custom`` with ``custom_tables``,
-``height``, ``mass``, ``calibration``), ``loads`` (an ExternalLoads .xml: its force
-identifiers name the plates, ``ground_force_v`` -> plate ``ground``) or
-``plates`` (['1=calcn_l', '2=calcn_r'], or ['auto']: each loaded plate, frame by
-frame, to the body of ``feet`` nearest its centre of pressure), ``plate_timeout``
-(s), ``use_plates``
-(false: no ground reactions at all), ``wait_for_subscribers`` and
-``wait_timeout`` (hold the outputs until that many subscribers: :mod:`kinestream.nodes.gate`).
+``height``, ``mass``, ``calibration``), ``loads`` (an ExternalLoads .xml: the
+plates are its ExternalForces, by name, as a replay given the same file
+streams them, each applied as OpenSim applies it: its body, the frames of its
+force and point, its torque) or ``plates`` (['1=calcn_l', '2=calcn_r'], or
+['auto']: each loaded plate, frame by frame, to the body of ``feet`` nearest its
+centre of pressure), ``plate_timeout`` (s), ``use_plates`` (false: no ground
+reactions at all), ``diagnostics_period`` (s, 1: a new flag is said at once,
+then at most once a period), ``wait_for_subscribers``, ``wait_nodes`` and
+``wait_timeout`` (hold the outputs until the graph downstream has subscribed:
+:mod:`kinestream.nodes.gate`).
 """
 
 from __future__ import annotations
@@ -28,6 +42,7 @@ from collections import deque
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -35,23 +50,29 @@ from sensor_msgs.msg import JointState
 
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
-from kinestream.core.model.external_loads import read_external_loads
+from kinestream.core.model.external_loads import (
+    applied_loads,
+    column_group,
+    read_external_loads,
+)
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.plates import (
     PlateSamples,
     assign_by_proximity,
+    external_force,
     parse_assignment,
-    plate_loads,
+    plate_force,
     reference_point,
 )
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import joint_state, names_match, stamp_seconds
+from kinestream.nodes.joint_messages import header, joint_state, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
 if TYPE_CHECKING:
-    from kinestream.core.model.external_loads import ExternalLoads
+    from kinestream.core.dynamics import BodyLoad
+    from kinestream.core.model.external_loads import ExternalForce, LoadSamples
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 OUTPUT_QOS = QoSProfile(
@@ -61,11 +82,8 @@ PLATE_HISTORY = 120.0  # s of plate samples kept at most ahead of the frames sti
 NEAR = 0.05  # s: plate frames this close to a kinematic frame are merged to interpolate at it
 KINEMATICS = 'kinematics/joint_kinematics'
 AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
-
-
-def assignment_from_loads(loads: ExternalLoads) -> dict[str, str]:
-    """Plate names (force identifier without ``force_v``) to bodies, from an ExternalLoads file."""
-    return {f.force.removesuffix('force_v').rstrip('_'): f.body for f in loads.forces}
+DIAGNOSTIC_NAME = 'kinestream/inverse_dynamics'
+STOPPED_PERIODS = 1.5  # sample periods without a sample after which the plates stopped
 
 
 class InverseDynamicsNode(Node):
@@ -73,15 +91,63 @@ class InverseDynamicsNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__('inverse_dynamics', **kwargs)
-        loads = str(self.declare_parameter('loads', '').value)
-        plates: list[str] = (
-            self.declare_parameter('plates', Parameter.Type.STRING_ARRAY).value or []
-        )
         self._timeout = float(self.declare_parameter('plate_timeout', 3.0).value)
         self._use_plates = bool(self.declare_parameter('use_plates', True).value)
         osim = declare_model(self)
         self.multibody = build_multibody(osim)
-        self.assignment = assignment_from_loads(read_external_loads(loads)) if loads else {}
+        self._assign_plates()
+        self._pending: deque[tuple[JointKinematics, float]] = deque()  # and its arrival (wall)
+        self._plates: dict[str, deque[PlateSamples]] = {}
+        self._last_plate_wall = time.monotonic()
+        self._plate_end = -np.inf  # every plate sample up to this time has come
+        self._last_sample = -np.inf
+        self._solved_until = -np.inf  # stamp of the last frame solved: earlier plates are done
+        self._unassigned: set[str] = set()
+        self.frames = 0
+        self.frames_without_plates = 0
+        self.invalid_frames = 0
+        self._reported = (0, 0)
+        # the residual loads: the coordinates of the joint(s) between ground and the model
+        root = [c.name for j in osim.joints if j.parent.body == 'ground' for c in j.coordinates]
+        self._root = [self.multibody.coordinates.index(c) for c in root]
+        self._torques = self.create_publisher(JointState, 'dynamics/joint_torques', OUTPUT_QOS)
+        self._residuals = self.create_publisher(JointState, 'dynamics/residuals', OUTPUT_QOS)
+        self._gate = SubscriberGate(
+            self,
+            [self._torques, self._residuals],
+            wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
+            timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+        )
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        self._diagnostics_period = float(self.declare_parameter('diagnostics_period', 1.0).value)
+        self._diagnosed = -np.inf  # when the diagnostics were last published (monotonic)
+        self.create_timer(self._diagnostics_period, self._publish_diagnostics)
+        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
+        if self._use_plates:
+            self.create_subscription(
+                ForcePlateFrame, 'mocap/force_plates', self._on_plates, INPUT_QOS
+            )
+        self.create_timer(0.05, self._on_timer)
+
+    def _assign_plates(self) -> None:
+        """The bodies the plates push, from ``loads`` or ``plates`` (and ``feet`` for auto)."""
+        loads = str(self.declare_parameter('loads', '').value)
+        plates: list[str] = (
+            self.declare_parameter('plates', Parameter.Type.STRING_ARRAY).value or []
+        )
+        self._external: dict[str, ExternalForce] = {}
+        if loads:
+            external = read_external_loads(loads)
+            external.check(self.multibody)
+            self._external = {f.name: f for f in external.forces}
+        # plates of a table streamed without the loads file (an older bag): a column group that
+        # holds all of a force's columns stands for it
+        self._aliases = {
+            group: f.name
+            for f in self._external.values()
+            if (group := column_group(f)) is not None and group not in self._external
+        }
+        self.assignment = {name: f.body for name, f in self._external.items()}
         self.auto = plates == [AUTO]
         self.assignment.update({} if self.auto else parse_assignment(plates))
         feet: list[str] = self.declare_parameter('feet', Parameter.Type.STRING_ARRAY).value or [
@@ -100,69 +166,70 @@ class InverseDynamicsNode(Node):
             known = ', '.join(self.multibody.body_frames)
             msg = f'plate assignment: no body {", ".join(sorted(unknown))} in the model ({known})'
             raise KinestreamError(msg)
-        self._pending: deque[tuple[JointKinematics, float]] = deque()  # and its arrival (wall)
-        self._plates: dict[str, deque[PlateSamples]] = {}
-        self._last_plate_wall = time.monotonic()
-        self._plate_end = -np.inf
-        self._solved_until = -np.inf  # stamp of the last frame solved: earlier plates are done
-        self._unassigned: set[str] = set()
-        self.frames = 0
-        self.frames_without_plates = 0
-        # the residual loads: the coordinates of the joint(s) between ground and the model
-        root = [c.name for j in osim.joints if j.parent.body == 'ground' for c in j.coordinates]
-        self._root = [self.multibody.coordinates.index(c) for c in root]
-        self._torques = self.create_publisher(JointState, 'dynamics/joint_torques', OUTPUT_QOS)
-        self._residuals = self.create_publisher(JointState, 'dynamics/residuals', OUTPUT_QOS)
-        self._gate = SubscriberGate(
-            self,
-            [self._torques, self._residuals],
-            wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
-            timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
-        )
-        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
-        if self._use_plates:
-            self.create_subscription(
-                ForcePlateFrame, 'mocap/force_plates', self._on_plates, INPUT_QOS
-            )
-        self.create_timer(0.05, self._on_timer)
 
     def _on_plates(self, message: ForcePlateFrame) -> None:
         self._last_plate_wall = time.monotonic()
         start = stamp_seconds(message.header)
         if message.samples == 0:
-            # a frame without samples (the plates stopped recording): nothing to wait for up to it
-            self._plate_end = max(self._plate_end, start)
+            # a frame without samples: between two samples of plates slower than the frames, or,
+            # more than a sample period after the last one, the plates stopped recording: then
+            # nothing is to come up to it
+            if start - self._last_sample > STOPPED_PERIODS / message.sample_rate:
+                self._plate_end = max(self._plate_end, start)
             self._process(stale=False)
             return
-        times = start + np.arange(message.samples) / message.sample_rate
+        times = (
+            np.asarray(message.sample_times, dtype=np.float64)
+            if len(message.sample_times)
+            else start + np.arange(message.samples) / message.sample_rate
+        )
         for plate in message.plates:
-            if not self.auto and plate.name not in self.assignment:
+            name = self._aliases.get(plate.name, plate.name)
+            if name != plate.name and plate.name not in self._unassigned:
+                self._unassigned.add(plate.name)
+                self.get_logger().warning(
+                    f'mocap/force_plates: plate {plate.name!r} taken for ExternalForce {name!r}, '
+                    'whose columns it holds (the replay was not given the loads file)'
+                )
+            if not self.auto and name not in self.assignment:
                 if plate.name not in self._unassigned:
                     self._unassigned.add(plate.name)
+                    hint = (
+                        f' (not an ExternalForce of loads: {", ".join(self._external)}; '
+                        'give the replay the same loads file)'
+                        if self._external
+                        else ''
+                    )
                     self.get_logger().warning(
-                        f'mocap/force_plates: plate {plate.name!r} has no body assigned; ignored'
+                        f'mocap/force_plates: plate {plate.name!r} has no body assigned{hint}; '
+                        'ignored'
                     )
                 continue
             samples = PlateSamples(
-                name=plate.name,
+                name=name,
                 times=times,
                 force=np.asarray(plate.force).reshape(-1, 3),
                 moment=np.asarray(plate.moment).reshape(-1, 3),
                 point=reference_point(plate.type, np.asarray(plate.corners)),
-                cop=np.where(
+                # an ExternalForce's point (its own); a plate's COP where it is loaded
+                cop=np.asarray(plate.center_of_pressure).reshape(-1, 3)
+                if name in self._external
+                else np.where(
                     np.asarray(plate.cop_valid, dtype=bool)[:, None],
                     np.asarray(plate.center_of_pressure).reshape(-1, 3),
                     np.nan,
                 ),
+                free_moment=np.asarray(plate.free_moment).reshape(-1, 3),
             )
-            history = self._plates.setdefault(plate.name, deque())
+            history = self._plates.setdefault(name, deque())
             history.append(samples)
             # plates no frame will need again: those before the last frame solved (frames come
             # in order), and, to bound memory, those far behind the newest plate
             horizon = max(self._solved_until - NEAR, times[-1] - PLATE_HISTORY)
             while len(history) > 1 and history[0].times[-1] < horizon:
                 history.popleft()
-        self._plate_end = max(self._plate_end, float(times[-1]))
+        self._last_sample = max(self._last_sample, float(times[-1]))
+        self._plate_end = max(self._plate_end, self._last_sample)
         self._process(stale=False)
 
     def _on_kinematics(self, message: JointKinematics) -> None:
@@ -195,7 +262,7 @@ class InverseDynamicsNode(Node):
             self._solve(message, with_plates=covered)
 
     def _without_plates(self, t: float, why: str) -> None:
-        """Count (and say) a frame solved without ground reactions."""
+        """Count (and say) a frame solved without (some of) its ground reactions."""
         self.frames_without_plates += 1
         self.get_logger().warning(
             f't = {t:.3f} s: {why}; solved without ground reactions '
@@ -203,48 +270,124 @@ class InverseDynamicsNode(Node):
             throttle_duration_sec=5.0,
         )
 
+    def _invalid(self, t: float, why: str) -> np.ndarray:
+        """Count (and say) a frame whose torques are unknown; its NaN efforts."""
+        self.invalid_frames += 1
+        self.get_logger().warning(
+            f't = {t:.3f} s: {why}; torques published as NaN '
+            f'({self.invalid_frames} invalid frames so far)',
+            throttle_duration_sec=5.0,
+        )
+        return np.full(self.multibody.nq, np.nan)
+
+    def _forces(self, t: float, q: np.ndarray) -> tuple[list[LoadSamples], list[str]]:
+        """The forces of the plates around ``t`` s, and the plates without samples on both sides.
+
+        Expected are the ExternalForces of ``loads``, or the assigned plates; with
+        automatic assignment, any plate (an unloaded one is assigned to no body).
+        """
+        merged = []
+        for name, history in self._plates.items():
+            # the plate frames around t: enough to interpolate at t, not the whole history
+            parts = [p for p in history if p.times[-1] >= t - NEAR and p.times[0] <= t + NEAR]
+            if parts:
+                merged.append(
+                    PlateSamples(
+                        name=name,
+                        times=np.concatenate([p.times for p in parts]),
+                        force=np.concatenate([p.force for p in parts]),
+                        moment=np.concatenate([p.moment for p in parts]),
+                        point=parts[-1].point,
+                        cop=np.concatenate([p.cop for p in parts if p.cop is not None]),
+                        free_moment=np.concatenate(
+                            [p.free_moment for p in parts if p.free_moment is not None]
+                        ),
+                    )
+                )
+        assignment = (
+            assign_by_proximity(merged, t, self.multibody.body_origins(q, self.feet))
+            if self.auto
+            else self.assignment
+        )
+        forces = [
+            external_force(p, self._external[p.name])
+            if p.name in self._external
+            else plate_force(p, assignment[p.name])
+            for p in merged
+            if p.name in assignment
+        ]
+        # plates whose samples reach both sides of t (the others contribute no load at t)
+        present = {p.name for p in merged if p.times[0] <= t <= p.times[-1]}
+        expected = self._external or ({} if self.auto else self.assignment)
+        absent = [name for name in expected if name not in present]
+        return forces, absent if present else ['every plate']
+
     def _solve(self, message: JointKinematics, *, with_plates: bool) -> None:
         t = stamp_seconds(message.header)
         self._solved_until = max(self._solved_until, t)
         q = np.asarray(message.position)[None, :]
         u = np.asarray(message.velocity)[None, :]
         udot = np.asarray(message.acceleration)[None, :]
-        loads = []
-        if with_plates and self._use_plates:
-            merged = []
-            for name, history in self._plates.items():
-                # the plate frames around t: enough to interpolate at t, not the whole history
-                parts = [p for p in history if p.times[-1] >= t - NEAR and p.times[0] <= t + NEAR]
-                if parts:
-                    merged.append(
-                        PlateSamples(
-                            name=name,
-                            times=np.concatenate([p.times for p in parts]),
-                            force=np.concatenate([p.force for p in parts]),
-                            moment=np.concatenate([p.moment for p in parts]),
-                            point=parts[-1].point,
-                            cop=np.concatenate([p.cop for p in parts if p.cop is not None]),
-                        )
-                    )
-            assignment = (
-                assign_by_proximity(merged, t, self.multibody.body_origins(q[0], self.feet))
-                if self.auto
-                else self.assignment
-            )
-            loads = plate_loads(merged, assignment, np.array([t]))
-            if not merged:  # the plates stopped recording before t: no ground reactions
-                self._without_plates(t, 'no force-plate samples at this time')
-        elif self._use_plates:
-            self._without_plates(t, f'force-plate stream silent for {self._timeout} s')
-        tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
-        frame_id = message.header.frame_id
         names = self.multibody.coordinates
+        frame_id = message.header.frame_id
+        self.frames += 1
+        if not message.valid or not np.isfinite(np.concatenate([q, u, udot])).all():
+            # derivatives not to be trusted: no torques that look good
+            tau = self._invalid(t, f'{KINEMATICS} not valid')
+        else:
+            loads: list[BodyLoad] = []
+            if with_plates and self._use_plates:
+                forces, absent = self._forces(t, q[0])
+                loads, _ = applied_loads(
+                    forces, np.array([t]), multibody=self.multibody, q=q, interpolation='linear'
+                )
+                if absent:
+                    self._without_plates(
+                        t, f'no force-plate samples at this time ({", ".join(absent)})'
+                    )
+            elif self._use_plates:
+                self._without_plates(t, f'force-plate stream silent for {self._timeout} s')
+            tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
+            if not np.isfinite(tau).all():  # non-finite ground reactions: unknown, said so
+                tau = self._invalid(t, 'ground reactions not finite')
         self._gate.publish(self._torques, joint_state(t, frame_id, names, effort=tau))
         self._gate.publish(
             self._residuals,
             joint_state(t, frame_id, [names[i] for i in self._root], effort=tau[self._root]),
         )
-        self.frames += 1
+        if (self.frames_without_plates, self.invalid_frames) != self._reported and (
+            time.monotonic() - self._diagnosed >= self._diagnostics_period
+        ):
+            self._publish_diagnostics()  # a new flag goes out at once (at most once a period)
+
+    def _publish_diagnostics(self) -> None:
+        """WARN with the counts once a frame went without ground reactions or was invalid."""
+        counts = (self.frames_without_plates, self.invalid_frames)
+        if counts == self._reported and not any(counts):
+            return
+        self._reported = counts
+        self._diagnosed = time.monotonic()
+        without, invalid = counts
+        level = DiagnosticStatus.WARN if any(counts) else DiagnosticStatus.OK
+        message = (
+            f'{without} frames without ground reactions, {invalid} invalid kinematic frames'
+            if any(counts)
+            else 'every frame solved with its ground reactions'
+        )
+        values = {
+            'frames': str(self.frames),
+            'frames without ground reactions': str(without),
+            'invalid kinematic frames': str(invalid),
+        }
+        status = DiagnosticStatus(
+            level=level,
+            name=DIAGNOSTIC_NAME,
+            message=message,
+            hardware_id=self.get_name(),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        stamp = self._solved_until if np.isfinite(self._solved_until) else 0.0
+        self._diagnostics.publish(DiagnosticArray(header=header(stamp, ''), status=[status]))
 
 
 def main(args: list[str] | None = None) -> int:

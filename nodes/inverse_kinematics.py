@@ -1,26 +1,33 @@
 """Inverse kinematics node: marker frames in, coordinates with velocities and accelerations out.
 
-Subscribes ``mocap/markers`` (kinestream_msgs/MarkerFrame); each frame is
-solved by :class:`kinestream.core.kinematics.InverseKinematics`, warm-started
-from the previous one, occluded markers dropped. Velocities and accelerations
-come from a causal Savitzky-Golay window (``window`` frames, 9 by default):
-every output is for the frame at the window's centre, a fixed lag of
-``(window - 1) / 2`` frames, stamped with that frame's capture time.
+Subscribes ``mocap/markers`` (kinestream_msgs/MarkerFrame); the frames go
+through :class:`kinestream.core.kinematics.StreamingInverseKinematics`, as
+:func:`kinestream.core.kinematics.stream_inverse_kinematics` runs a capture
+offline (frame for frame the same): the first frame solved to convergence from
+several starts, the next ones warm-started from the previous, occluded markers
+dropped. Velocities and accelerations come from a causal Savitzky-Golay window
+(``window`` frames, 9 by default): every output is for the frame at the
+window's centre, a fixed lag of ``(window - 1) / 2`` frames, stamped with that
+frame's capture time.
 
 Publishes ``kinematics/joint_states`` (sensor_msgs/JointState: position, velocity)
 and ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics: with
-accelerations; ``valid`` false when a frame of the window had a coordinate
-without markers). Parameters: ``model`` (.osim, or ``custom`` with
+accelerations; ``valid`` false unless every frame of the window was trusted:
+its iteration converged, no coordinate lost its markers, its marker residual
+not far above the trial's). Parameters: ``model`` (.osim, or ``custom`` with
 ``custom_tables``, ``height``, ``mass`` and optionally ``calibration``),
-``weights`` (['R.ASIS=10', ...]),
-``window``, ``frame_id`` (default ``ground``), ``wait_for_subscribers`` and
-``wait_timeout`` (hold the outputs until that many subscribers: :mod:`kinestream.nodes.gate`).
+``ik_setup`` (an OpenSim IK setup .xml: its marker tasks, weights, apply flags
+and coordinate tasks; :mod:`kinestream.core.model.ik_setup`), ``weights``
+(['R.ASIS=10', ...]: these win over the setup's, and add markers to it),
+``window``, ``frame_id`` (default ``ground``), ``wait_for_subscribers``,
+``wait_nodes`` and ``wait_timeout`` (hold the outputs until the graph downstream
+has subscribed: :mod:`kinestream.nodes.gate`). Frames published not valid are
+counted and logged.
 """
 
 from __future__ import annotations
 
 import sys
-from collections import deque
 from typing import Any
 
 import numpy as np
@@ -30,8 +37,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.filtering import CausalDifferentiator
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.kinematics import InverseKinematics, StreamingInverseKinematics
+from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
@@ -68,19 +75,20 @@ class InverseKinematicsNode(Node):
         weights: list[str] = (
             self.declare_parameter('weights', Parameter.Type.STRING_ARRAY).value or []
         )
+        setup = str(self.declare_parameter('ik_setup', '').value)
         self._window = int(self.declare_parameter('window', 9).value)
         self._frame_id = str(self.declare_parameter('frame_id', 'ground').value)
-        osim = declare_model(self)
-        self.multibody = build_multibody(osim)
-        self._markers = [ModelMarker(m.name, m.body, m.location) for m in osim.markers]
+        self._osim = declare_model(self)
+        self.multibody = build_multibody(self._osim)
+        self._setup = read_ik_setup(setup) if setup else None
+        if self._setup is not None:
+            self._setup.coordinate_targets(self._osim)  # a bad task fails here, not on a frame
         self._weights = parse_weights(weights)
-        self._default = np.array([c.default for c in osim.coordinates])
         self.ik: InverseKinematics | None = None
         self._labels: tuple[str, ...] = ()
-        self._q: np.ndarray | None = None
-        self._differentiator: CausalDifferentiator | None = None
-        self._quality: deque[tuple[bool, float]] = deque(maxlen=self._window)
+        self._stream: StreamingInverseKinematics | None = None
         self.frames = 0
+        self.invalid_frames = 0
         self._states = self.create_publisher(JointState, 'kinematics/joint_states', OUTPUT_QOS)
         self._kinematics = self.create_publisher(
             JointKinematics, 'kinematics/joint_kinematics', OUTPUT_QOS
@@ -93,51 +101,61 @@ class InverseKinematicsNode(Node):
         )
         self.create_subscription(MarkerFrame, 'mocap/markers', self._on_markers, INPUT_QOS)
 
-    def _prepare(self, message: MarkerFrame) -> InverseKinematics:
+    def _prepare(self, message: MarkerFrame) -> StreamingInverseKinematics:
         labels = tuple(message.labels)
-        if self.ik is None or labels != self._labels:
-            self.ik = InverseKinematics(
-                self.multibody, self._markers, labels, weights=self._weights
+        if self._stream is None or labels != self._labels:
+            ik = model_inverse_kinematics(
+                self._osim,
+                labels,
+                setup=self._setup,
+                weights=self._weights,
+                multibody=self.multibody,
             )
+            self.ik = ik
             self._labels = labels
-            for name in self.ik.missing:
+            for name in ik.missing:
                 self.get_logger().warning(f'model marker {name} is not in mocap/markers; ignored')
-            for name in self.ik.unknown:
+            for name in ik.unknown:
                 self.get_logger().warning(
                     f'mocap/markers label {name} is not a model marker; ignored'
                 )
-            self._q = None
-            self._differentiator = CausalDifferentiator(message.rate, window=self._window)
-            self._quality.clear()
-        return self.ik
+            self._stream = StreamingInverseKinematics(ik, message.rate, window=self._window)
+        return self._stream
 
     def _on_markers(self, message: MarkerFrame) -> None:
-        ik = self._prepare(message)
+        stream = self._prepare(message)
         positions = np.asarray(message.positions, dtype=np.float64).reshape(-1, 3)
         positions[~np.asarray(message.valid, dtype=bool)] = np.nan
-        targets = positions[ik.columns]
-        start = ik.initial_guess(targets, self._default) if self._q is None else self._q
-        self._q, _, flagged = ik.solve_frame(targets, start)
-        rms, _ = ik.residuals(self._q[None, :], targets[None, :, :])
-        self._quality.append((bool(not flagged and np.isfinite(targets).any()), float(rms[0])))
-        assert self._differentiator is not None
-        estimate = self._differentiator.push(stamp_seconds(message.header), self._q)
+        estimate = stream.push(stamp_seconds(message.header), positions[stream.ik.columns])
         if estimate is None:
             return
-        t, q, u, udot = estimate
-        valid = all(ok for ok, _ in self._quality)
-        centre_rms = self._quality[len(self._quality) // 2][1]
         names = self.multibody.coordinates
         self._gate.publish(
-            self._states, joint_state(t, self._frame_id, names, position=q, velocity=u)
+            self._states,
+            joint_state(
+                estimate.time, self._frame_id, names, position=estimate.q, velocity=estimate.u
+            ),
         )
         self._gate.publish(
             self._kinematics,
             joint_kinematics(
-                t, self._frame_id, names, (q, u, udot), valid=valid, marker_rms=centre_rms
+                estimate.time,
+                self._frame_id,
+                names,
+                (estimate.q, estimate.u, estimate.udot),
+                valid=estimate.valid,
+                marker_rms=estimate.marker_rms,
             ),
         )
         self.frames += 1
+        if not estimate.valid:
+            self.invalid_frames += 1
+            self.get_logger().warning(
+                f't = {estimate.time:.3f} s: not valid (a frame of its window did not converge, '
+                f'lost markers or fits them far worse than the trial; '
+                f'{self.invalid_frames} frames so far)',
+                throttle_duration_sec=5.0,
+            )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -7,7 +7,9 @@ paired by stamp, and each pair is recruited by static optimisation
 ``muscles/forces`` (kinestream_msgs/MuscleForces): forces, activations,
 actuator use, overflow, solver status and solve time, with running counts
 of late frames (a solution slower than the time between frames) and dropped
-ones (torques whose kinematics never came); both are also logged.
+ones (torques whose kinematics never came); both are also logged. A frame
+whose kinematics are not ``valid`` (derivatives not to be trusted) or whose
+torques are not finite is published with status ``invalid`` and NaN forces.
 
 Parameters: the model (``model``: .osim, or ``custom`` with ``custom_tables``,
 ``height``, ``mass``, ``calibration``), ``actuators`` (an OpenSim force-set
@@ -15,7 +17,7 @@ Parameters: the model (``model``: .osim, or ``custom`` with ``custom_tables``,
 residual on each coordinate of the joint to ground), ``method`` (``polynomial`` with
 ``p``, or ``minmax``), ``physiology`` (scale the maximal isometric forces by
 the rigid-tendon force-length-velocity curves; CusToM's muscles have none),
-``wait_for_subscribers`` and ``wait_timeout`` (:mod:`kinestream.nodes.gate`).
+``wait_for_subscribers``, ``wait_nodes`` and ``wait_timeout`` (:mod:`kinestream.nodes.gate`).
 ``method`` ``music`` recruits by MusIC (:mod:`kinestream.core.music`) with
 ``k1``, ``k2`` (database density) standing in for the polynomial criterion
 of ``p``; its database is built at start-up on ``music_workers`` processes
@@ -169,10 +171,11 @@ class MuscleForcesNode(Node):
 
     def _solve(self, kinematics: JointKinematics, torques: JointState) -> None:
         t = stamp_seconds(kinematics.header)
+        tau = np.asarray(torques.effort, dtype=np.float64)
+        if not kinematics.valid:  # not to be trusted: recruited as unknown, flagged invalid
+            tau = np.full_like(tau, np.nan)
         solution = self.recruiter.solve(
-            np.asarray(kinematics.position),
-            np.asarray(kinematics.velocity),
-            np.asarray(torques.effort),
+            np.asarray(kinematics.position), np.asarray(kinematics.velocity), tau
         )
         period = None if self._last_stamp is None else t - self._last_stamp
         self._last_stamp = t

@@ -1,6 +1,8 @@
 """Replay node: a motion capture (C3D, or .trc with a GRF .mot) as topics, on its own timeline.
 
-Parameters: ``file``, ``grf`` (.mot for a .trc), ``rate`` (1.0 real time, 0 as
+Parameters: ``file``, ``grf`` (.mot for a .trc), ``loads`` (an ExternalLoads
+.xml for a .trc: one plate per ExternalForce, its columns chosen by the
+force's identifiers; its datafile when ``grf`` is empty), ``rate`` (1.0 real time, 0 as
 fast as the subscribers take it without loss), ``loop``, ``first_frame``,
 ``last_frame`` (-1 the end; 0-based indices into the file's frames), ``repeat``
 (passes of the range before finishing),
@@ -56,6 +58,7 @@ class CaptureReplay(StreamingNode):
         super().__init__('mocap_replay', **kwargs)
         file = str(self.declare_parameter('file', '').value)
         grf = str(self.declare_parameter('grf', '').value)
+        loads = str(self.declare_parameter('loads', '').value)
         options = self.declare_stream_options()
         self._frame_id = str(self.declare_parameter('frame_id', 'lab').value)
         viz_rate = float(self.declare_parameter('viz_rate', 30.0).value)
@@ -63,7 +66,7 @@ class CaptureReplay(StreamingNode):
         if not file:
             msg = 'parameter file: empty; give a .c3d or .trc file'
             raise KinestreamError(msg)
-        self.capture = read_capture(file, grf=grf or None)
+        self.capture = read_capture(file, grf=grf or None, loads=loads or None)
         qos = data_qos(options.rate)
         capture = self.capture
         self._markers = self.create_publisher(MarkerFrame, 'mocap/markers', qos)

@@ -17,8 +17,8 @@ Topics:
   inverse dynamics (c1, prismatic, c5, c6 on theta1, s, theta5, theta6; 0 on
   the passive theta2, theta4);
 - ``ride/seat_accel`` (geometry_msgs/AccelStamped, frame ``passenger``): the
-  specific force a - g on the passenger axes (m/s^2; +9.81 on z seated at
-  rest) and the seat's angular acceleration (rad/s^2);
+  specific force a - g on the passenger axes (m/s^2; 9.80665 in norm, 1 g,
+  seated at rest) and the seat's angular acceleration (rad/s^2);
 - ``ride/seat_pose`` (geometry_msgs/PoseStamped, frame ``ground``): the seat
   point and the passenger axes' orientation, for 3-D viewers;
 - ``ride/replay_status`` (kinestream_msgs/ReplayStatus).

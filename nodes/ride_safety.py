@@ -9,13 +9,17 @@ on the passenger axes, m/s^2) and judges every sample with
 - ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): the status (OK, WARN
   near the envelope or after a violation, ERROR beyond it, on an unknown
   sample or a stale stream), on every change of level and every
-  ``diagnostics_period`` s, with the margins, violated time, counts and the
+  ``diagnostics_period`` s, with the margins, the time beyond the envelope
+  (each side's, and on some side, a sample counted once), counts and the
   per-sample processing time's 99th percentile.
 
 The watchdog runs on the node's clock: when no sample has come for
 ``stale_periods`` sample periods of wall time, the status turns ERROR (also
-before the first sample). Processing time is measured from the callback's
-start to the publication of the verdict.
+before the first sample). A stream that is not in real time needs a limit
+above its healthy silences: a replay at rate 0 pauses for its subscribers'
+acknowledgements (``launch_scripts/ride.py`` sets the limit from the rate).
+Processing time is measured from the callback's start to the publication of
+the verdict.
 
 Parameters: ``envelope`` (``eager2016``: Eager, Pendrill and Reistad 2016;
 ``source``: the WINX source's 1.5 s limits), ``period`` (the stream's sample
@@ -41,7 +45,7 @@ from kinestream.core.errors import KinestreamError
 from kinestream.core.ride.envelope import EAGER_2016
 from kinestream.core.ride.fitness import SOURCE_ENVELOPE
 from kinestream.core.ride.monitor import SIDES, Level, SafetyMonitor, Status
-from kinestream.core.ride.seat import STANDARD_GRAVITY
+from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, stamp_seconds
 from kinestream.nodes.spin import run_node
@@ -146,6 +150,7 @@ class RideSafetyNode(Node):
             worst_exposure_level=float(status.level_g[worst]),
             worst_exposure_duration=float(status.exposure[worst]),
             violated_time=status.violated_seconds.tolist(),
+            beyond_time=status.beyond_seconds,
             samples=status.samples,
             unknown_samples=status.unknown,
             rejected_samples=status.rejected,
@@ -168,6 +173,7 @@ class RideSafetyNode(Node):
                 f'violated {side} (s)': f'{s:.3f}'
                 for side, s in zip(SIDES, status.violated_seconds, strict=True)
             },
+            'beyond the envelope (s)': f'{status.beyond_seconds:.3f}',
             'samples': str(status.samples),
             'unknown samples': str(status.unknown),
             'rejected samples': str(status.rejected),
@@ -189,7 +195,7 @@ class RideSafetyNode(Node):
         status = self.monitor.status
         return (
             f'{status.samples} samples, {status.unknown} unknown, {status.rejected} rejected; '
-            f'beyond the envelope {status.violated_seconds.sum():.2f} s (all sides); '
+            f'beyond the envelope {status.beyond_seconds:.2f} s (on some side); '
             f'processing p99 {self.processing_percentile() * 1e3:.3f} ms'
         )
 

@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_srvs.srv import Trigger
 
 from kinestream.core.timeline import Schedule, sec_nanosec
+from kinestream.nodes.gate import WAIT_NODES, parse_wait_nodes, published_only, unready
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ReplayStatus
 from kinestream_msgs.srv import Seek
@@ -80,6 +81,9 @@ class StreamOptions:
             publisher has this many subscribers (0: do not wait).
         wait_topics: the topics whose subscribers are waited for (empty: every data
             topic); ``topic=N`` waits for N subscribers on that topic instead.
+        wait_nodes: ``topic=node,...``: before the first step, wait until those
+            nodes of the graph, by name, have subscribed to the topic, whoever
+            else has (:func:`kinestream.nodes.gate.absent_subscribers`).
         wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
 
     """
@@ -92,6 +96,7 @@ class StreamOptions:
     start_paused: bool = False
     wait_for_subscribers: int = 0
     wait_topics: tuple[str, ...] = ()
+    wait_nodes: tuple[str, ...] = ()
     wait_timeout: float = 30.0
 
 
@@ -150,6 +155,9 @@ class Streamer:
             node.resolve_topic_name(topic): int(count) if count else options.wait_for_subscribers
             for topic, _, count in (entry.partition('=') for entry in options.wait_topics)
         }
+        self._waited_nodes = published_only(
+            node, parse_wait_nodes(node, options.wait_nodes), self._publishers
+        )
         self._topics = [p.topic_name for p in self._publishers]
         self._counts = dict.fromkeys(self._topics, 0)
         self._unacked = dict.fromkeys(self._topics, 0)
@@ -265,23 +273,24 @@ class Streamer:
 
     def _wait_for_subscribers(self) -> None:
         wanted = self._options.wait_for_subscribers
-        if wanted <= 0 and not any(self._wait_topics.values()):
+        if wanted <= 0 and not any(self._wait_topics.values()) and not self._waited_nodes:
             return
         deadline = time.monotonic() + self._options.wait_timeout
         with self._wake:
             while not self._stopping:
                 missing = [
-                    p.topic_name
+                    f'{p.topic_name}: fewer than {self._wait_topics.get(p.topic_name, wanted)}'
                     for p in self._publishers
                     if (not self._wait_topics or p.topic_name in self._wait_topics)
                     and p.get_subscription_count() < self._wait_topics.get(p.topic_name, wanted)
                 ]
+                missing += unready(self._node, self._publishers, self._waited_nodes)
                 if not missing:
                     return
                 if time.monotonic() >= deadline:
                     self._node.get_logger().warning(
-                        f'{", ".join(missing)}: fewer than {wanted} subscribers after '
-                        f'{self._options.wait_timeout} s; publishing anyway'
+                        f'subscribers waited for after {self._options.wait_timeout} s: '
+                        f'{"; ".join(missing)}; publishing anyway'
                     )
                     return
                 self._wake.wait(0.01)
@@ -393,6 +402,9 @@ class StreamingNode(Node):
             wait_for_subscribers=int(self.declare_parameter('wait_for_subscribers', 0).value),
             wait_topics=tuple(
                 self.declare_parameter('wait_topics', Parameter.Type.STRING_ARRAY).value or ()
+            ),
+            wait_nodes=tuple(
+                self.declare_parameter(WAIT_NODES, Parameter.Type.STRING_ARRAY).value or ()
             ),
             wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )

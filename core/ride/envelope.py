@@ -19,7 +19,9 @@ duration. That is the criterion of the WINX source, which checks one row,
 **How an exposure is timed.** Samples are taken every ``period`` seconds and
 each one stands for its period (sample and hold): a run of n consecutive
 samples at or beyond a level c on one side is an exposure of n * period
-seconds at c. The signal violates the envelope at a sample when, for some
+seconds at c. An exposure is only such a continuous run: a signal that swings
+about a high mean and keeps falling below c makes short exposures at c,
+however long the mean stays high. The signal violates the envelope at a sample when, for some
 level c, the run beyond c that the sample ends has lasted longer than allowed
 at c, that is, when c is beyond the level allowed for that run's duration.
 The levels that matter are the samples' own values: the run at the level of
@@ -190,6 +192,16 @@ class Verdict:
     def violated_seconds(self) -> FloatArray:
         """(6,) time each side spends beyond the envelope, s."""
         return np.asarray(self.violated.sum(axis=0) * self.period, dtype=np.float64)
+
+    @property
+    def beyond(self) -> npt.NDArray[np.bool_]:
+        """(N,) true at samples where some side is beyond the envelope."""
+        return np.asarray(self.violated.any(axis=1))
+
+    @property
+    def beyond_seconds(self) -> float:
+        """Time beyond the envelope on some side, s: a sample counts once however many sides."""
+        return float(self.beyond.sum() * self.period)
 
     def axis_margin(self) -> FloatArray:
         """(3,) the smallest margin of each axis, both sides, g."""

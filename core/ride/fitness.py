@@ -23,8 +23,14 @@ that, counting the unsafe samples with the same envelope code as the monitor
 violated from its 8th sample on, which is n - 7 samples, and the source's
 n - 7.5 is that minus one half per finished run). :func:`envelope_fitness`
 keeps the fun and comfort terms and judges safety as the monitor does: the
-specific force against the full duration-dependent envelope (by default
-:data:`EAGER_2016`), 1000 per sample beyond it on any side.
+specific force (standard gravity) against the full duration-dependent
+envelope (by default :data:`EAGER_2016`), 1000 per sample beyond it on some
+side, a sample counted once however many of its sides are beyond.
+
+The source's own constants are kept in its criterion only: g = 9.8 m/s^2
+(:data:`SOURCE_G`) for its signal, its limits and its comfort term, where the
+ride's physics elsewhere uses standard gravity
+(:data:`kinestream.core.ride.parameters.STANDARD_GRAVITY`).
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from scipy.interpolate import CubicSpline
 
 from kinestream.core.errors import RideError
 from kinestream.core.ride.envelope import EAGER_2016, Envelope, Rule, evaluate
-from kinestream.core.ride.parameters import Profile
+from kinestream.core.ride.parameters import Profile, ground_gravity
 from kinestream.core.ride.profiles import times
 from kinestream.core.ride.seat import profile_motion
 
@@ -73,7 +79,9 @@ class Fitness:
     Attributes:
         total: the fitness (smaller is better).
         speed: (4,) samples above +11.11 m/s on x, below -11.11 on x, above on z, below on z.
-        unsafe: unsafe samples (the criterion's count; may be fractional).
+        unsafe: unsafe samples (the criterion's count; may be fractional). The
+            source's criterion counts a sample once per limit it is beyond;
+            the envelope's, once.
         jerk: mean |jerk| of the source's comfort term, cm/s^3.
 
     """
@@ -103,7 +111,8 @@ class RideFitness:
         geometry: the ride.
         envelope: None for the source's criterion, else the envelope the
             specific force is judged against (the monitor's rule).
-        gravity: (3,) for the specific force (ground frame), m/s^2.
+        gravity: (3,) for the specific force (ground frame), m/s^2; standard
+            gravity by default (not used by the source's criterion).
         alpha_6: the seat swing amplitude, rad (the source's pi/4, not optimised).
 
     """
@@ -113,12 +122,12 @@ class RideFitness:
         geometry: Geometry,
         *,
         envelope: Envelope | None = None,
-        gravity: Sequence[float] | FloatArray = (0.0, 0.0, -9.81),
+        gravity: Sequence[float] | FloatArray | None = None,
         alpha_6: float = np.pi / 4,
     ) -> None:
         self.geometry = geometry
         self.envelope = envelope
-        self.gravity = np.asarray(gravity, dtype=np.float64)
+        self.gravity = ground_gravity() if gravity is None else np.asarray(gravity, np.float64)
         self.alpha_6 = float(alpha_6)
         self.times = times(DURATION, PERIOD)
         self._jerk_times = np.arange(1.0, DURATION)  # 1 .. 179 s
@@ -145,7 +154,7 @@ class RideFitness:
             unsafe = _source_unsafe(evaluate(SOURCE_ENVELOPE, source, PERIOD).violated)
         else:
             felt = motion.specific_force(self.gravity)
-            unsafe = float(evaluate(self.envelope, felt, PERIOD).violated.sum())
+            unsafe = float(evaluate(self.envelope, felt, PERIOD).beyond.sum())
         spline = CubicSpline(self.times, source * SOURCE_G * 100, axis=0, bc_type='not-a-knot')
         jerk = float(np.abs(spline(self._jerk_times, 1)).sum() / (DURATION * 3))
         total = float(SPEED_WEIGHTS @ speed) + UNSAFE_WEIGHT * unsafe + JERK_WEIGHT * jerk

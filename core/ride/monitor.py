@@ -60,7 +60,9 @@ class Status:
         level_g: (6,) the level of the exposure that sets each margin, positive g on its side.
         exposure: (6,) that exposure's duration, s.
         violated: (6,) true for each side beyond the envelope now.
-        violated_seconds: (6,) time spent beyond the envelope so far, s.
+        violated_seconds: (6,) time each side spent beyond the envelope so far, s.
+        beyond_seconds: time beyond the envelope on some side so far, s (a
+            sample counts once however many sides).
         samples: samples placed on the grid so far (missing ones included).
         unknown: samples that were missing or not finite.
         rejected: samples refused for a stamp at or before the last one.
@@ -76,6 +78,7 @@ class Status:
     exposure: FloatArray
     violated: npt.NDArray[np.bool_]
     violated_seconds: FloatArray
+    beyond_seconds: float
     samples: int
     unknown: int
     rejected: int
@@ -184,6 +187,7 @@ class SafetyMonitor:
         self._last = -1  # index of the last sample placed
         self._stamp = np.nan
         self._violated_samples = np.zeros(len(SIDES), dtype=np.int64)
+        self._beyond_samples = 0  # samples with some side beyond the envelope
         self._unknown = self._rejected = 0
         self.runs += 1
 
@@ -228,6 +232,7 @@ class SafetyMonitor:
         self._last, self._stamp = index, float(stamp)
         violated = margins < 0
         self._violated_samples += violated
+        self._beyond_samples += bool(violated.any())
         self._status = self._assess(
             margins,
             levels,
@@ -277,8 +282,8 @@ class SafetyMonitor:
         elif not finite or missing:
             what = 'non-finite acceleration' if not finite else f'{missing} missing sample(s)'
             level, message = Level.ERROR, f'{what} at {self._stamp:.3f} s: safety unknown'
-        elif self._violated_samples.any():
-            seconds = self._violated_samples.sum() * self.period
+        elif self._beyond_samples:
+            seconds = self._beyond_samples * self.period
             level, message = (
                 Level.WARN,
                 f'within the envelope; violated for {seconds:.2f} s earlier',
@@ -299,6 +304,7 @@ class SafetyMonitor:
             exposure=exposures,
             violated=violated,
             violated_seconds=np.asarray(self._violated_samples * self.period, dtype=np.float64),
+            beyond_seconds=self._beyond_samples * self.period,
             samples=self._last + 1,
             unknown=self._unknown,
             rejected=self._rejected,
@@ -317,6 +323,7 @@ class SafetyMonitor:
             exposure=np.zeros(count),
             violated=np.zeros(count, dtype=bool),
             violated_seconds=np.zeros(count),
+            beyond_seconds=0.0,
             samples=0,
             unknown=0,
             rejected=0,

@@ -244,3 +244,13 @@ def seat_states(ride: RideModel, q: FloatArray, v: FloatArray, a: FloatArray) ->
             model, data, ride.seat, LOCAL_WORLD_ALIGNED
         ).linear
     return states
+
+
+def seat_rotations(ride: RideModel, q: FloatArray) -> FloatArray:
+    """(N, 3, 3) ground_R_seat at coordinates q (N, 6): its columns are the passenger axes."""
+    model, data = ride.model, ride.model.createData()
+    rotations = np.zeros((len(q), 3, 3))
+    for n in range(len(q)):
+        pin.framesForwardKinematics(model, data, q[n])
+        rotations[n] = data.oMf[ride.seat].rotation
+    return rotations

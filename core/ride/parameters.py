@@ -17,6 +17,14 @@ Each body is a point mass at its centre of mass, as in the source's dynamics
 (whose mass matrix has exactly the point masses' moments); the column, whose
 centre of mass is on its axis, also has the source's rotational inertia IZ1
 about its axis. Both are configurable.
+
+**Gravity.** One constant, :data:`STANDARD_GRAVITY` (9.80665 m/s^2), is both
+the ride's gravitational acceleration (0, 0, -9.80665) m/s^2 (ground frame, z
+up) and the g in which the passenger's specific force is given, so that a seat
+at rest reads exactly 1 g. The source rounds it: its dynamics use 9.81 m/s^2
+(``gravity_dynamics`` in ``winx_ride.json``, kept in :attr:`Winx.source` and
+not used), its fitness 9.8 m/s^2 (kept in its own criterion,
+:data:`kinestream.core.ride.fitness.SOURCE_G`).
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ if TYPE_CHECKING:
     FloatArray = npt.NDArray[np.float64]
 
 CM = 0.01
+STANDARD_GRAVITY = 9.80665  # m/s^2: the ride's gravity and one g of the passenger's signal
 BODIES = ('column', 'cylinder', 'rod', 'arm', 'rotor', 'seat')
 PROFILE_PARAMETERS = ('alpha_s', 'omega_s', 'omega_1', 'omega_5', 'omega_6')
 
@@ -49,6 +58,11 @@ def _check_finite(record: Geometry | Profile, what: str) -> None:
         if not math.isfinite(value):
             msg = f'{what}: {item.name} = {value} is not finite'
             raise RideError(msg)
+
+
+def ground_gravity() -> FloatArray:
+    """(3,) standard gravity in the ground frame (z up), (0, 0, -9.80665) m/s^2."""
+    return np.array([0.0, 0.0, -STANDARD_GRAVITY])
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,14 +117,15 @@ class Inertia:
         masses: (6,) kg, in :data:`BODIES` order.
         centres: (6, 3) centre of mass of each body in its joint frame, m.
         inertias: (6, 3, 3) rotational inertia about each centre of mass, kg m^2.
-        gravity: (3,) gravitational acceleration in the ground frame (z up), m/s^2.
+        gravity: (3,) gravitational acceleration in the ground frame (z up), m/s^2
+            (standard gravity, :data:`STANDARD_GRAVITY`, by default).
 
     """
 
     masses: FloatArray
     centres: FloatArray
     inertias: FloatArray
-    gravity: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    gravity: FloatArray = field(default_factory=ground_gravity)
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +185,8 @@ class Winx:
 def load_winx(path: Path) -> Winx:
     """The ride described by ``winx_ride.json`` (lengths in cm there), in SI.
 
+    Gravity is standard gravity (module docstring), not the file's rounded 9.81 m/s^2.
+
     Raises:
         RideError: the file cannot be read, or a field is missing or malformed
             (the message names the file and field).
@@ -204,8 +221,6 @@ def load_winx(path: Path) -> Winx:
             ],
             dtype=np.float64,
         )
-        field_name = 'geometry_model.gravity_dynamics'
-        gravity = np.array(model['gravity_dynamics'], dtype=np.float64)
         field_name = 'optimized_parameters.full_precision_from_log'
         optimum = document['optimized_parameters']
         best = optimum['full_precision_from_log']
@@ -226,13 +241,13 @@ def load_winx(path: Path) -> Winx:
     except RideError as err:
         msg = f'{path}: {err}'
         raise RideError(msg) from err
-    if bounds.shape != (len(PROFILE_PARAMETERS), 2) or gravity.shape != (3,):
-        msg = f'{path}: search_bounds or gravity_dynamics has the wrong size'
+    if bounds.shape != (len(PROFILE_PARAMETERS), 2):
+        msg = f'{path}: search_bounds has the wrong size'
         raise RideError(msg)
     bounds[0] *= CM  # alpha_s
     return Winx(
         geometry=geometry,
-        inertia=source_inertia(geometry, mass, gravity=gravity),
+        inertia=source_inertia(geometry, mass, gravity=ground_gravity()),
         optimum=profile,
         bounds=bounds,
         source=document,

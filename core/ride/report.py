@@ -1,5 +1,10 @@
 """Offline report of a whole ride: the envelope's verdict, time above each level, fun, jerk.
 
+Time beyond the envelope is given for the ride, a sample counting once
+however many of its sides are beyond
+(:attr:`kinestream.core.ride.envelope.Verdict.beyond_seconds`), and
+for each side.
+
 The fun measure is the source's: seconds with the seat's velocity on its own
 x axis above 40 km/h (11.11 m/s) forward or backward, and likewise along z.
 Jerk is the felt jerk, the rate of the specific force on the passenger axes
@@ -67,6 +72,10 @@ class RideReport:
             (
                 f'ride safety: {state} over {self.duration:.1f} s at {1 / self.period:g} Hz '
                 f'against {self.envelope}'
+            ),
+            (
+                f'  beyond the envelope on some side {verdict.beyond_seconds:.2f} s of '
+                f'{self.duration:.1f} s (a sample counts once; each side on its line)'
             ),
         ]
         for k, side in enumerate(SIDES):

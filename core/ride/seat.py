@@ -5,11 +5,13 @@
 there), z along the spine toward the head (the seat hangs L9 below its swing
 axis, so z points from the seat up to the axis), y = z x x to the
 passenger's left. The passenger feels the specific force f = a - g, with g
-the gravitational acceleration (0, 0, -9.81) m/s^2 in the ground frame,
-expressed on these axes: seated at rest, f = (0, 0, +1 g). So +f_z presses the
-passenger into the seat (eyes down), +f_x pushes them back into the backrest
-(eyes back), +f_y pushes them toward their right side. Accelerations are
-given in g = 9.80665 m/s^2.
+the gravitational acceleration (0, 0, -9.80665) m/s^2 in the ground frame,
+expressed on these axes: seated upright at rest, f = (0, 0, +1 g). So +f_z
+presses the passenger into the seat (eyes down), +f_x pushes them back into
+the backrest (eyes back), +f_y pushes them toward their right side.
+Accelerations are given in g, the same standard gravity, 9.80665 m/s^2
+(:data:`kinestream.core.ride.parameters.STANDARD_GRAVITY`): at rest |f| is
+exactly 1 g.
 
 The felt jerk is the time derivative of f on the passenger axes,
 d/dt (R^T f) = R^T da/dt + (dR/dt)^T f, what a seat-mounted accelerometer's
@@ -24,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinestream.core.ride import mechanism
+from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.core.ride.profiles import profile_jets
 
 if TYPE_CHECKING:
@@ -32,8 +35,6 @@ if TYPE_CHECKING:
     from kinestream.core.ride.parameters import Geometry, Profile
 
     FloatArray = npt.NDArray[np.float64]
-
-STANDARD_GRAVITY = 9.80665  # m/s^2: one g
 
 
 @dataclass(frozen=True, slots=True)

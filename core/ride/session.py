@@ -26,10 +26,10 @@ from scipy.spatial.transform import Rotation
 from kinestream.core.errors import RideError
 from kinestream.core.ride.dynamics import inverse_dynamics
 from kinestream.core.ride.multibody import ride_model
-from kinestream.core.ride.parameters import Profile
+from kinestream.core.ride.parameters import STANDARD_GRAVITY, Profile
 from kinestream.core.ride.profiles import profile_jets, read_trajectory, sampled_jets, times
 from kinestream.core.ride.recording import read_ride
-from kinestream.core.ride.seat import STANDARD_GRAVITY, seat_motion
+from kinestream.core.ride.seat import seat_motion
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -58,16 +58,6 @@ def test_id_tool_missing_coordinate_is_named(walk1, data: Path, tmp_path: Path) 
         run_inverse_dynamics(multibody, read_table(bad))
 
 
-def test_external_loads_unsupported_frame(data: Path, tmp_path: Path) -> None:
-    source = (data / 'opensim' / 'gait2392_id' / 'subject01_walk1_grf.xml').read_text()
-    bad = tmp_path / 'loads.xml'
-    bad.write_text(
-        source.replace('<force_expressed_in_body> ground', '<force_expressed_in_body> calcn_r', 1)
-    )
-    with pytest.raises(ModelError, match=r'ExternalForce_1.*calcn_r'):
-        read_external_loads(bad)
-
-
 def opensim_recursion(step: float, cutoff: float, signal: np.ndarray) -> np.ndarray:
     """OpenSim's Signal::LowpassIIR written out sample by sample, a second implementation."""
     wa = np.tan(np.pi * cutoff * step)

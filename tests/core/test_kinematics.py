@@ -1,4 +1,4 @@
-"""IK: forward kinematics against OpenSim's marker positions, recovery, bad input."""
+"""IK: forward kinematics against OpenSim's marker positions, recovery, bad input, continuity."""
 
 from __future__ import annotations
 
@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 from conftest import csv_table as table
 
+from kinestream.core.c3d import read_c3d
 from kinestream.core.errors import ModelError
+from kinestream.core.filtering import CausalDifferentiator
 from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.opensim_files import read_trc
@@ -111,3 +114,63 @@ def test_kinematics_walk_trial_fits_markers(data: Path) -> None:
     assert np.isfinite(result.q).all()
     assert result.rms.max() < 0.03  # m
     assert times[30] == pytest.approx(0.5)
+
+
+@pytest.fixture(scope='module')
+def side_step(data: Path):
+    """ChgtDirection04 with CusToM's nominal legs, solved offline as the IK node does (no q0)."""
+    capture = read_c3d(data / 'custom' / 'ChgtDirection04.c3d')
+    model = custom_leg_model(data / 'custom', height=1.78, mass=80.0)
+    ik = InverseKinematics(build_multibody(model), model_markers(model), capture.markers.labels)
+    return capture, ik, ik.solve(capture.markers.positions)
+
+
+def test_kinematics_side_step_first_frame_is_on_the_trajectory(side_step) -> None:
+    """No jump the markers do not show: the first step is an ordinary step of the trial."""
+    _, ik, result = side_step
+    steps = np.abs(np.diff(result.q, axis=0))
+    ratio = steps[0] / np.median(steps, axis=0)
+    worst = int(np.argmax(ratio))
+    print(
+        f'\nfirst step / median step: largest {ik.multibody.coordinates[worst]} {ratio[worst]:.2f} '
+        f'(|q1 - q0| {steps[0, worst]:.4f}); first-frame RMS {result.rms[0] * 1e3:.1f} mm, '
+        f'trial median {np.median(result.rms) * 1e3:.1f} mm'
+    )
+    # about 1% of this trial's later steps exceed 4 median steps
+    assert ratio.max() < 5
+    assert result.converged.all()
+
+
+def test_kinematics_side_step_first_accelerations_within_the_trial(side_step) -> None:
+    """The first published accelerations (causal window of 9) are within the rest of the trial's."""
+    capture, ik, result = side_step
+    differentiator = CausalDifferentiator(capture.point_rate, window=9)
+    estimates = (
+        differentiator.push(t, q) for t, q in zip(capture.frame_times, result.q, strict=True)
+    )
+    udot = np.array([e[3] for e in estimates if e is not None])
+    trial = np.abs(udot[10:]).max(axis=0)
+    first = np.abs(udot[:3])
+    worst = np.unravel_index(np.argmax(first / trial), first.shape)
+    print(
+        f'\nfirst published |udot| / trial largest: {(first / trial).max():.2f} '
+        f'({ik.multibody.coordinates[worst[1]]}, {first[worst]:.1f} vs {trial[worst[1]]:.1f})'
+    )
+    assert np.all(first <= trial)
+
+
+def test_kinematics_unbounded_rotation_goes_on_through_pi(data: Path) -> None:
+    """A free joint's heading (range +-pi) sweeping through pi: recovered, not stuck or wrapped."""
+    model = custom_leg_model(data / 'custom', height=1.78, mass=80.0)
+    multibody = build_multibody(model)
+    ik = InverseKinematics(multibody, model_markers(model), [m.name for m in model.markers])
+    names = multibody.coordinates
+    q = np.zeros((20, multibody.nq))
+    q[:, names.index('pelvis_tz')] = 0.9
+    q[:, names.index('pelvis_rx')] = 0.3
+    q[:, names.index('pelvis_rz')] = np.linspace(2.9, 3.4, 20)  # through pi, beyond the range
+    q[:, names.index('knee_angle_r')] = np.linspace(-0.2, -0.6, 20)
+    targets = np.stack([ik.markers_and_jacobian(frame)[0] for frame in q])
+    result = ik.solve(targets, q[0])
+    np.testing.assert_allclose(result.q, q, atol=1e-6)
+    assert result.rms.max() < 1e-7

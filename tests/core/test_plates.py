@@ -25,7 +25,8 @@ def test_plates_loads_interpolate_and_skip_unassigned() -> None:
     loads = plate_loads(plates, {'1': 'LFoot'}, np.array([0.005, 0.015, 0.5]))
     assert [load.body for load in loads] == ['LFoot']
     np.testing.assert_allclose(loads[0].force[:, 2], [150.0, 250.0, 0.0])
-    np.testing.assert_allclose(loads[0].point, [[0.2, 0.3, 0.0]] * 3)
+    np.testing.assert_allclose(loads[0].point[:2], [[0.2, 0.3, 0.0]] * 2)  # zero load after
+    np.testing.assert_allclose(loads[0].torque[2], 0.0)
 
 
 def test_plates_reference_point() -> None:

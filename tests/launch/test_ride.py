@@ -13,6 +13,7 @@ from subprocess import PIPE, Popen
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pytest
 from conftest import run_script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -20,7 +21,7 @@ from websockets.sync.client import connect
 
 from kinestream.core.cdr import deserialize
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
-from kinestream.core.ride.seat import STANDARD_GRAVITY
+from kinestream.core.ride.parameters import STANDARD_GRAVITY
 
 if TYPE_CHECKING:
     import subprocess
@@ -71,6 +72,40 @@ def test_ride_records_and_summarises(tmp_path: Path, data: Path) -> None:
         [[a.accel.linear.x, a.accel.linear.y, a.accel.linear.z] for a in replayed]
     )
     np.testing.assert_allclose(force_again[10:-10], force[10:-10], atol=0.05)  # m/s^2 of ~50
+
+
+def test_ride_at_rate_0_is_never_stale(tmp_path: Path, data: Path) -> None:
+    # 2501 samples: the replay pauses for its subscribers' acknowledgements after 2000
+    # messages of a topic (at 19.99 s), which the watchdog took for a stale stream
+    bag = tmp_path / 'bag'
+    result = ride(data, '--duration', '25', record=bag)
+    assert result.returncode == 0, result.stderr
+    verdicts = decoded(bag, '/ride/safety')
+    assert [v for v in verdicts if not v.stale][-1].samples == 2501
+    # the watchdog's only word: before the first sample, when nothing is known yet
+    assert [v.message for v in verdicts if v.stale and v.samples] == []
+    messages = {d.status[0].message for d in decoded(bag, '/diagnostics')}
+    assert {m for m in messages if 'stale' in m} <= {'acceleration stream stale: no sample yet'}
+    # the monitor's time beyond the envelope: each sample once, fewer than the sides' sum, as
+    # the offline evaluation of the recorded accelerations counts it
+    accels = decoded(bag, '/ride/seat_accel')
+    force = np.array([[a.accel.linear.x, a.accel.linear.y, a.accel.linear.z] for a in accels])
+    beyond = evaluate(EAGER_2016, force / STANDARD_GRAVITY, 0.01).beyond_seconds
+    final = [v for v in verdicts if not v.stale][-1]
+    assert final.beyond_time == pytest.approx(beyond, abs=1e-9)
+    last = next(line for line in result.stdout.splitlines() if line.startswith('monitor:'))
+    assert f'beyond the envelope: {beyond:.2f} s on some side' in last
+    assert beyond < sum(final.violated_time)
+
+
+def test_ride_slower_than_real_time_is_never_stale(tmp_path: Path, data: Path) -> None:
+    # at rate 0.25 a sample comes every 4 periods of wall time, past the real-time limit of 3
+    bag = tmp_path / 'bag'
+    result = ride(data, '--duration', '1', '--rate', '0.25', record=bag)
+    assert result.returncode == 0, result.stderr
+    verdicts = decoded(bag, '/ride/safety')
+    assert [v for v in verdicts if not v.stale][-1].samples == 101
+    assert [v.message for v in verdicts if v.stale and v.samples] == []
 
 
 def test_ride_params_safe_profile(tmp_path: Path, data: Path) -> None:

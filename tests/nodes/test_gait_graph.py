@@ -11,18 +11,18 @@ from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from kinestream.core.dynamics import inverse_dynamics
+from kinestream.core.id_tool import run_inverse_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.opensim_files import read_table
-from kinestream.core.plates import PlateSamples, plate_loads, reference_point
 from kinestream.nodes.coordinates_replay import CoordinateReplay
-from kinestream.nodes.inverse_dynamics import InverseDynamicsNode, assignment_from_loads
+from kinestream.nodes.inverse_dynamics import InverseDynamicsNode
 from kinestream.nodes.recorder import Recorder
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 TIMEOUT = 60.0
+FRAMES = 211  # subject01_walk1_ik.mot: 0.5 to 4.0 s at 60 Hz; its GRF ends at 2.5 s
 
 
 def stamp(message) -> float:
@@ -68,14 +68,16 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, data: Path):
             Parameter('file', value=str(folder / 'subject01_walk1_ik.mot')),
             Parameter('model', value=str(model)),
             Parameter('grf', value=str(folder / 'subject01_walk1_grf.mot')),
+            Parameter('loads', value=str(folder / 'subject01_walk1_grf.xml')),
             Parameter('rate', value=0.0),
-            Parameter('last_frame', value=75),
             Parameter('wait_for_subscribers', value=2),
             Parameter('wait_topics', value=['/kinematics/joint_kinematics', '/mocap/force_plates']),
         ],
     )
     spinner.add(replay)
-    wait_for(lambda: recorder.counts.get('/dynamics/joint_torques', 0) >= 76, TIMEOUT, '76 torques')
+    wait_for(
+        lambda: recorder.counts.get('/dynamics/joint_torques', 0) >= FRAMES, TIMEOUT, 'torques'
+    )
     recorder.close()
     spinner.stop()
     for node in (replay, dynamics, recorder):
@@ -90,49 +92,34 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, data: Path):
     return dynamics, messages, folder
 
 
-def test_gait_graph_torques_equal_core_on_the_same_frames(recorded) -> None:
+def test_gait_graph_torques_equal_the_offline_tool(recorded) -> None:
+    """Streamed frame for frame as the ID tool computes them offline, on the same settings."""
     dynamics, messages, folder = recorded
-    kinematics = messages['/kinematics/joint_kinematics']
-    torques = {stamp(m): np.asarray(m.effort) for m in messages['/dynamics/joint_torques']}
-    assert len(torques) == len(kinematics) == 76
-    plates: dict[str, list[PlateSamples]] = {}
-    for frame in messages['/mocap/force_plates']:
-        times = stamp(frame) + np.arange(frame.samples) / frame.sample_rate
-        for plate in frame.plates:
-            plates.setdefault(plate.name, []).append(
-                PlateSamples(
-                    plate.name,
-                    times,
-                    plate.force.reshape(-1, 3),
-                    plate.moment.reshape(-1, 3),
-                    reference_point(plate.type, plate.corners),
-                )
-            )
-    merged = [
-        PlateSamples(
-            n,
-            np.concatenate([p.times for p in ps]),
-            np.concatenate([p.force for p in ps]),
-            np.concatenate([p.moment for p in ps]),
-            ps[0].point,
-        )
-        for n, ps in plates.items()
-    ]
-    assignment = assignment_from_loads(read_external_loads(folder / 'subject01_walk1_grf.xml'))
-    assert assignment == {'ground': 'calcn_r', '1_ground': 'calcn_l'}
-    times = np.array([stamp(m) for m in kinematics])
-    q = np.stack([m.position for m in kinematics])
-    expected = inverse_dynamics(
+    torques = messages['/dynamics/joint_torques']
+    assert len(torques) == len(messages['/kinematics/joint_kinematics']) == FRAMES
+    assert {p.name for frame in messages['/mocap/force_plates'] for p in frame.plates} == {
+        'ExternalForce_1',
+        'ExternalForce_2',
+    }
+    times, expected = run_inverse_dynamics(
         dynamics.multibody,
-        q,
-        np.stack([m.velocity for m in kinematics]),
-        np.stack([m.acceleration for m in kinematics]),
-        plate_loads(merged, assignment, times),
+        read_table(folder / 'subject01_walk1_ik.mot'),
+        read_external_loads(folder / 'subject01_walk1_grf.xml'),
+        interpolation='linear',
     )
-    np.testing.assert_allclose(np.stack([torques[t] for t in times]), expected, atol=1e-9)
+    streamed = np.array([stamp(m) for m in torques])
+    rows = np.searchsorted(times, streamed - 1e-6)
+    np.testing.assert_allclose(times[rows], streamed, atol=1e-9)
+    tau = np.stack([m.effort for m in torques])
+    peaks = np.abs(expected[rows]).max(axis=0)
+    assert (np.abs(tau - expected[rows]) <= 1e-6 * peaks).all()
+    # every frame the GRF file covers has its ground reactions; the others are flagged
+    grf = read_table(folder / 'subject01_walk1_grf.mot')
+    assert dynamics.frames_without_plates == int((streamed > grf.times[-1]).sum()) == 90
 
 
 def test_gait_graph_agrees_with_opensim(recorded, data: Path) -> None:
+    """The streamed torques (linear interpolation of the GRF) within 0.01 N m of OpenSim 4.6's."""
     dynamics, messages, _ = recorded
     reference = read_table(data / 'opensim' / 'opensim_run_inverse_dynamics.sto')
     torques = messages['/dynamics/joint_torques']
@@ -145,7 +132,7 @@ def test_gait_graph_agrees_with_opensim(recorded, data: Path) -> None:
     for i, name in enumerate(multibody.coordinates):
         column = f'{name}_moment' if multibody.rotational[i] else f'{name}_force'
         error = tau[matched, i] - reference.column(column)[np.array(rows)[matched]]
-        assert np.sqrt(np.mean(error**2)) < 2.0, name
+        assert np.abs(error).max() < 0.01, name  # N m (N): its spline, our linear interpolation
     residuals = messages['/dynamics/residuals'][0]
     assert list(residuals.name) == [
         'pelvis_tilt',
@@ -157,31 +144,35 @@ def test_gait_graph_agrees_with_opensim(recorded, data: Path) -> None:
     ]
 
 
-def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, data: Path) -> None:
-    """No plate stream at all: after plate_timeout the frames are solved without GRF, none lost."""
-    import time  # noqa: PLC0415
-
+def walk_dynamics(context, folder: Path, *extra: Parameter):
+    """An ID node on subject01 walk1 with its loads file, and a listener of its torques."""
     from rclpy.node import Node  # noqa: PLC0415
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
     from sensor_msgs.msg import JointState  # noqa: PLC0415
 
-    folder = data / 'opensim' / 'gait2392_id'
-    model = folder / 'OutputReference' / 'subject01_simbody.osim'
     dynamics = InverseDynamicsNode(
-        context=ros_context,
+        context=context,
         parameter_overrides=[
-            Parameter('model', value=str(model)),
+            Parameter('model', value=str(folder / 'OutputReference' / 'subject01_simbody.osim')),
             Parameter('loads', value=str(folder / 'subject01_walk1_grf.xml')),
-            Parameter('plate_timeout', value=0.3),
+            *extra,
         ],
     )
-    listener = Node('torque_listener', context=ros_context)
+    listener = Node('torque_listener', context=context)
     torques: list[JointState] = []
-    listener.create_subscription(
-        JointState,
-        '/dynamics/joint_torques',
-        torques.append,
-        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    listener.create_subscription(JointState, '/dynamics/joint_torques', torques.append, qos)
+    return dynamics, listener, torques
+
+
+def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, data: Path) -> None:
+    """No plate stream at all: after plate_timeout the frames are solved without GRF, none lost."""
+    import time  # noqa: PLC0415
+
+    folder = data / 'opensim' / 'gait2392_id'
+    model = folder / 'OutputReference' / 'subject01_simbody.osim'
+    dynamics, listener, torques = walk_dynamics(
+        ros_context, folder, Parameter('plate_timeout', value=0.3)
     )
     created = time.monotonic()
     spinner = Spinner(ros_context, [dynamics, listener])
@@ -210,3 +201,92 @@ def test_gait_graph_silent_plates_solve_without_ground_reactions(ros_context, da
     assert time.monotonic() - started >= 0.3  # they waited for the plates first
     assert dynamics.frames_without_plates == 20
     assert all(np.isfinite(m.effort).all() for m in torques)
+
+
+def test_gait_graph_invalid_kinematics_give_flagged_nan_torques(ros_context, data: Path) -> None:
+    """A frame whose derivatives are not to be trusted is never solved as if it were good."""
+    from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
+    from rclpy.node import Node  # noqa: PLC0415
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
+    from sensor_msgs.msg import JointState  # noqa: PLC0415
+
+    from kinestream.nodes.joint_messages import joint_kinematics  # noqa: PLC0415
+    from kinestream_msgs.msg import JointKinematics  # noqa: PLC0415
+
+    folder = data / 'opensim' / 'gait2392_id'
+    dynamics = InverseDynamicsNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('model', value=str(folder / 'OutputReference' / 'subject01_simbody.osim')),
+            Parameter('use_plates', value=False),
+            Parameter('diagnostics_period', value=0.05),
+        ],
+    )
+    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    client = Node('invalid_source', context=ros_context)
+    torques: list[JointState] = []
+    diagnostics: list[DiagnosticArray] = []
+    client.create_subscription(JointState, '/dynamics/joint_torques', torques.append, qos)
+    client.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, qos)
+    publisher = client.create_publisher(JointKinematics, '/kinematics/joint_kinematics', qos)
+    spinner = Spinner(ros_context, [dynamics, client])
+    names = dynamics.multibody.coordinates
+    zeros = np.zeros(len(names))
+    try:
+        wait_for(lambda: publisher.get_subscription_count() >= 1, TIMEOUT, 'discovery')
+        for k, valid in enumerate((True, False, True)):
+            message = joint_kinematics(
+                0.01 * k, 'ground', names, (zeros, zeros, zeros), valid=valid
+            )
+            publisher.publish(message)
+        wait_for(lambda: len(torques) == 3, TIMEOUT, 'three torque frames')
+        wait_for(lambda: any(d.status[0].level == b'\x01' for d in diagnostics), TIMEOUT, 'a WARN')
+    finally:
+        spinner.stop()
+        dynamics.destroy_node()
+        client.destroy_node()
+    assert np.isfinite(torques[0].effort).all()
+    assert np.isnan(torques[1].effort).all()
+    assert np.isfinite(torques[2].effort).all()
+    assert dynamics.invalid_frames == 1
+    warning = next(d.status[0] for d in diagnostics if d.status[0].level == b'\x01')
+    assert warning.name == 'kinestream/inverse_dynamics'
+    assert '1 invalid kinematic frames' in warning.message
+
+
+def test_gait_graph_plates_streamed_without_the_loads_file(ros_context, data: Path) -> None:
+    """A replay given only the GRF table (as older bags hold it): its column groups stand in."""
+    folder = data / 'opensim' / 'gait2392_id'
+    model = folder / 'OutputReference' / 'subject01_simbody.osim'
+    dynamics, listener, torques = walk_dynamics(ros_context, folder)
+    spinner = Spinner(ros_context, [dynamics, listener])
+    replay = CoordinateReplay(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('file', value=str(folder / 'subject01_walk1_ik.mot')),
+            Parameter('model', value=str(model)),
+            Parameter('grf', value=str(folder / 'subject01_walk1_grf.mot')),
+            Parameter('rate', value=0.0),
+            Parameter('last_frame', value=29),
+            Parameter('wait_nodes', value=['/kinematics/joint_kinematics=inverse_dynamics']),
+        ],
+    )
+    spinner.add(replay)
+    try:
+        wait_for(lambda: len(torques) == 30, TIMEOUT, '30 torque frames')
+    finally:
+        spinner.stop()
+        for node in (replay, dynamics, listener):
+            node.destroy_node()
+    times, expected = run_inverse_dynamics(
+        dynamics.multibody,
+        read_table(folder / 'subject01_walk1_ik.mot'),
+        read_external_loads(folder / 'subject01_walk1_grf.xml'),
+        interpolation='linear',
+    )
+    streamed = np.array([stamp(m) for m in torques])
+    rows = np.searchsorted(times, streamed - 1e-6)  # the tool's times include its padding
+    np.testing.assert_allclose(times[rows], streamed, atol=1e-9)
+    assert dynamics.frames_without_plates == 0
+    peaks = np.abs(expected[rows]).max(axis=0)
+    assert (np.abs(np.stack([m.effort for m in torques]) - expected[rows]) <= 1e-6 * peaks).all()

@@ -95,6 +95,7 @@ def test_muscle_forces_node_publishes_the_core_solution(
         )
         names = multibody.coordinates
         bad = len(recruited.times) // 2
+        untrusted = bad + 1  # kinematics flagged not valid: never recruited as if good
         for k, t in enumerate(recruited.times):
             tau = recruited.tau[k].copy()
             if k == bad:
@@ -108,6 +109,7 @@ def test_muscle_forces_node_publishes_the_core_solution(
                         'ground',
                         names,
                         (recruited.q[k], recruited.u[k], np.zeros(len(names))),
+                        valid=k != untrusted,
                     ),
                 ),
                 (torques, joint_state(float(t), 'ground', names, effort=tau)),
@@ -117,14 +119,15 @@ def test_muscle_forces_node_publishes_the_core_solution(
         wait_for(lambda: len(received) >= len(recruited.times), TIMEOUT, 'every frame solved')
     finally:
         spinner.stop()
-    assert [m.status for m in received].count(INVALID) == 1
-    assert received[bad].status == INVALID
-    assert np.isnan(received[bad].force).all()
+    assert [m.status for m in received].count(INVALID) == 2
+    for k in (bad, untrusted):
+        assert received[k].status == INVALID
+        assert np.isnan(received[k].force).all()
     for k, message in enumerate(received):
         assert message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 == pytest.approx(
             recruited.times[k], abs=1e-9
         )
-        if k == bad:
+        if k in (bad, untrusted):
             continue
         assert message.status == SOLVED
         assert message.method == method

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,11 +16,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from kinestream.core.ride.envelope import EAGER_2016
+from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.monitor import SafetyMonitor
-from kinestream.core.ride.parameters import load_winx
-from kinestream.core.ride.seat import STANDARD_GRAVITY
+from kinestream.core.ride.parameters import STANDARD_GRAVITY, load_winx
 from kinestream.core.ride.session import ride_stream
+from kinestream.launch.ride import RATE_0_SILENCE, stale_periods
 from kinestream.nodes.joint_messages import header, stamp_seconds
 from kinestream.nodes.ride_replay import RideReplay
 from kinestream.nodes.ride_safety import RideSafetyNode
@@ -119,6 +120,13 @@ def test_ride_graph_publishes_the_core_verdict(ros_context, data: Path) -> None:
         np.testing.assert_array_equal(verdict.envelope_upper, allowed[:3])
         np.testing.assert_array_equal(verdict.envelope_lower, -allowed[3:])
     assert any(v.violation for v in verdicts)  # the source's optimum is beyond the envelope
+    # and the streamed verdicts are the offline evaluation's (a second algorithm: sparse tables)
+    offline = evaluate(EAGER_2016, expected.force / STANDARD_GRAVITY, period)
+    np.testing.assert_array_equal(np.array([v.side_violated for v in verdicts]), offline.violated)
+    np.testing.assert_allclose(
+        np.array([v.side_margin for v in verdicts]).min(axis=0), offline.margin, atol=1e-12
+    )
+    np.testing.assert_allclose(verdicts[-1].violated_time, offline.violated_seconds, atol=1e-9)
     levels = {d.status[0].level for d in collector.of('/diagnostics')}
     assert bytes([2]) in levels
 
@@ -173,6 +181,43 @@ def test_ride_safety_watchdog_and_nan(ros_context) -> None:
     assert np.isnan(verdicts[10].acceleration[1])
     stale = next(v for v in verdicts if v.stale)
     assert stale.level == RideSafety.ERROR
+
+
+def test_ride_safety_at_rate_0_still_finds_a_stream_that_stops(ros_context) -> None:
+    # the watchdog ride.py sets for rate 0 waits out the replay's pauses, and no longer
+    period = 0.01
+    collector = Collector(ros_context)
+    safety = RideSafetyNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter('period', value=period),
+            Parameter('stale_periods', value=stale_periods(0.0, period)),
+        ],
+    )
+    source = Node('accel_source', context=ros_context)
+    publisher = source.create_publisher(AccelStamped, 'ride/seat_accel', QOS)
+    spinner = Spinner(ros_context, [collector, safety, source])
+    try:
+        wait_for(lambda: publisher.get_subscription_count() >= 2, TIMEOUT, 'subscribers')
+        for k in range(10):
+            publish(publisher, k * period, np.array([0.0, 0.0, STANDARD_GRAVITY]))
+        stopped = time.monotonic()
+        wait_for(lambda: collector.count('ride/safety') >= 10, TIMEOUT, 'ten verdicts')
+        wait_for(
+            lambda: any(m.stale and m.samples for m in collector.of('ride/safety')),
+            TIMEOUT,
+            'a stale verdict',
+        )
+        silent = time.monotonic() - stopped
+    finally:
+        spinner.stop()
+        source.destroy_node()
+        safety.destroy_node()
+        collector.destroy_node()
+    stale = next(v for v in collector.of('ride/safety') if v.stale and v.samples)
+    assert stale.level == RideSafety.ERROR
+    assert stale.samples == 10
+    assert silent >= RATE_0_SILENCE
 
 
 def test_ride_replay_refuses_a_singular_profile(ros_context, data: Path, tmp_path: Path) -> None:

@@ -4,7 +4,11 @@
 # field of S sub-samples has length 3 S, sub-sample k at k / sample_rate
 # after the stamp of the enclosing ForcePlateFrame.
 
-# Plate name ("1", "2", ... for a C3D file; the force identifier of a .mot file).
+# Plate name ("1", "2", ... for a C3D file; the force identifier of a .mot file;
+# the ExternalForce's name when an ExternalLoads file chose the columns, and
+# then force, center_of_pressure and free_moment are its force, point and
+# torque, expressed in the frames that file names: ground unless it says
+# otherwise; moment is NaN then, and when the force names no point).
 string name
 
 # C3D FORCE_PLATFORM:TYPE (1 to 4); 0 for a plate read from an OpenSim .mot

@@ -16,4 +16,9 @@ float64 sample_rate
 # Number of sub-samples S carried by each plate in this frame.
 uint32 samples
 
+# Time of each sub-sample on the capture timeline, s (length S), when the
+# samples are not on a uniform grid (an OpenSim table's rounded times); empty
+# when sub-sample k is at k / sample_rate after the stamp (a C3D file).
+float64[] sample_times
+
 kinestream_msgs/ForcePlate[] plates

@@ -16,8 +16,11 @@ float64[] velocity
 # rad/s^2 or m/s^2. Length N.
 float64[] acceleration
 
-# False when the estimate is not to be trusted: a coordinate lost its
-# markers and was held (inverse kinematics), or the input had NaN.
+# False when the estimate is not to be trusted: some frame of the derivative
+# window (inverse kinematics) did not converge, lost the markers of a
+# coordinate (held), or fits its markers far worse than the trial so far; or
+# the input had NaN. Downstream nodes publish such a frame as unknown (NaN
+# torques, muscle forces with status invalid), never as if it were good.
 bool valid
 
 # Root-mean-square marker residual of the inverse kinematics fit, m (NaN when

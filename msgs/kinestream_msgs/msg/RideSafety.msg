@@ -44,6 +44,9 @@ float64 worst_exposure_level
 float64 worst_exposure_duration
 # Time spent beyond the envelope so far, per side, s.
 float64[6] violated_time
+# Time spent beyond the envelope so far on some side, s: a sample counts once
+# however many of its sides are beyond.
+float64 beyond_time
 
 # Counts since the monitor started: samples on the stream's grid (missing
 # ones included), missing or non-finite samples, and samples refused for a

@@ -133,6 +133,22 @@ def test_envelope_margin_and_exposure() -> None:
     assert verdict.violated_seconds[2] == pytest.approx(20.0 - allowed_for, abs=2 * PERIOD)
 
 
+def test_envelope_time_beyond_counts_a_sample_once() -> None:
+    # 3 s of x at -2.5 g and y at +3.5 g together: beyond the 0.2 s row (-2 g, +3 g) from
+    # their first sample, so each side is beyond for 3 s and the ride for 3 s, not 6
+    force = plateau('x', -2.5, 3.0)
+    force[:, 1] = plateau('y', 3.5, 3.0)[:, 1]
+    verdict = evaluate(EAGER_2016, force, PERIOD)
+    np.testing.assert_allclose(verdict.violated_seconds, [0.0, 3.0, 0.0, 3.0, 0.0, 0.0])
+    assert verdict.beyond_seconds == pytest.approx(3.0)
+    monitor = SafetyMonitor(EAGER_2016, period=PERIOD)
+    for k, sample in enumerate(force):
+        status = monitor.update(k * PERIOD, sample)
+    np.testing.assert_allclose(status.violated_seconds, verdict.violated_seconds)
+    assert status.beyond_seconds == pytest.approx(3.0)
+    assert status.message == 'within the envelope; violated for 3.00 s earlier'
+
+
 @pytest.mark.parametrize('seed', [1, 2, 3])
 def test_monitor_equals_offline_verdict(seed: int) -> None:
     rng = np.random.default_rng(seed)

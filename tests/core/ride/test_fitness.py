@@ -16,8 +16,10 @@ from kinestream.core.ride.fitness import (
     envelope_fitness,
     source_fitness,
 )
+from kinestream.core.ride.multibody import ride_model, seat_rotations, seat_states, solve_global
 from kinestream.core.ride.optimisation import optimise, sensitivity
-from kinestream.core.ride.parameters import PROFILE_PARAMETERS
+from kinestream.core.ride.parameters import PROFILE_PARAMETERS, STANDARD_GRAVITY
+from kinestream.core.ride.profiles import profile_jets
 
 if TYPE_CHECKING:
     from kinestream.core.ride.parameters import Winx
@@ -38,6 +40,35 @@ def source_counter(signal: np.ndarray) -> float:
                         total += counter - 7.5
                     counter = 0
     return total
+
+
+def brute_violations(force: np.ndarray, period: float) -> np.ndarray:
+    """(N, 6) the envelope's rule by its definition, every run of every length tried.
+
+    Sample j of a side is beyond the envelope when some run of samples i..j
+    ending at it stays above a level that the run's duration (j - i + 1)
+    periods does not allow: min(signal[i..j]) > allowed((j - i + 1) period),
+    allowed log-linear in duration between Table 1's rows, held beyond them.
+    """
+    signal = np.concatenate([force.T, -force.T])  # x+, y+, z+, x-, y-, z-
+    count = signal.shape[1]
+    durations, levels = EAGER_2016.durations, EAGER_2016.levels
+    exposure = np.log(np.maximum(np.arange(1, count + 1) * period, durations[0]))
+    allowed = np.stack([np.interp(exposure, np.log(durations), side) for side in levels])
+    beyond = np.zeros((count, len(signal)), dtype=bool)
+    for j in range(count):
+        lowest = np.minimum.accumulate(signal[:, j::-1], axis=1)  # min over j - k .. j
+        beyond[j] = (lowest > allowed[:, : j + 1]).any(axis=1)
+    return beyond
+
+
+def pinocchio_specific_force(winx: Winx, t: np.ndarray) -> np.ndarray:
+    """(N, 3) the felt force along the source optimum by the Pinocchio model, g on the passenger."""
+    ride = ride_model(winx.geometry, winx.inertia)
+    solution = solve_global(ride, profile_jets(winx.optimum, t), t)
+    accel = seat_states(ride, solution.q, solution.v, solution.a)[:, 2]
+    felt = accel + np.array([0.0, 0.0, STANDARD_GRAVITY])
+    return np.einsum('nji,nj->ni', seat_rotations(ride, solution.q), felt) / STANDARD_GRAVITY
 
 
 def test_source_optimum_reproduced(winx: Winx) -> None:
@@ -66,12 +97,25 @@ def test_fitness_of_a_singular_profile_is_infinite(winx: Winx) -> None:
     assert source_fitness(winx.geometry)(vector) == np.inf
 
 
-def test_source_optimum_under_the_full_envelope(winx: Winx) -> None:
-    # the source's criterion sees no unsafe sample; the monitor's envelope, on a - g, does
-    terms = envelope_fitness(winx.geometry).terms(winx.optimum)
-    assert terms.unsafe > 0
-    fitness = envelope_fitness(winx.geometry, EAGER_2016)
-    assert fitness(winx.optimum.vector) > 0
+def test_envelope_fitness_counts_each_unsafe_sample_once(winx: Winx) -> None:
+    # the source's criterion sees no unsafe sample; the full envelope, on a - g, sees many,
+    # often on two sides at once (x- and y+): 1000 per sample, each counted once
+    fitness = envelope_fitness(winx.geometry)
+    terms = fitness.terms(winx.optimum)
+    beyond = brute_violations(pinocchio_specific_force(winx, fitness.times), PERIOD)
+    assert terms.unsafe == np.count_nonzero(beyond.any(axis=1))
+    assert terms.unsafe < np.count_nonzero(beyond)  # fewer samples than side-samples
+    # the same fun and comfort terms as the source's criterion (whose unsafe count is 0)
+    source = source_fitness(winx.geometry).terms(winx.optimum)
+    assert terms.total == pytest.approx(source.total + 1000 * terms.unsafe, rel=1e-12)
+
+
+def test_envelope_verdict_of_the_source_optimum_side_by_side(winx: Winx) -> None:
+    # every side-sample of the 900 beyond the envelope (564 of them), against the definition
+    fitness = envelope_fitness(winx.geometry)
+    force = pinocchio_specific_force(winx, fitness.times)
+    verdict = evaluate(EAGER_2016, force, PERIOD)
+    np.testing.assert_array_equal(verdict.violated, brute_violations(force, PERIOD))
 
 
 def test_differential_evolution_finds_a_reduced_optimum(winx: Winx) -> None:

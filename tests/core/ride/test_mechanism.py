@@ -11,8 +11,8 @@ import pytest
 
 from kinestream.core.errors import RideError
 from kinestream.core.ride import mechanism
-from kinestream.core.ride.multibody import ride_model, seat_states, solve_global
-from kinestream.core.ride.parameters import CM, load_winx
+from kinestream.core.ride.multibody import ride_model, seat_rotations, seat_states, solve_global
+from kinestream.core.ride.parameters import CM, STANDARD_GRAVITY, load_winx
 from kinestream.core.ride.profiles import profile_jets, sampled_jets, times
 from kinestream.core.ride.seat import profile_motion, seat_motion
 
@@ -50,6 +50,8 @@ def test_recursive_equals_global_kinematics(winx: Winx) -> None:
     states = seat_states(ride, solution.q, solution.v, solution.a)
     for order in range(3):  # position m, velocity m/s, acceleration m/s^2
         np.testing.assert_allclose(states[:, order], motion.position[order], atol=1e-9)
+    # the passenger axes: Pinocchio's seat frame, its own chain of placements and joints
+    np.testing.assert_allclose(seat_rotations(ride, solution.q), motion.rotation[0], atol=1e-10)
 
 
 def test_arm_elevation_matches_source(winx: Winx, data: Path) -> None:
@@ -110,14 +112,82 @@ def test_seat_frame_is_a_rotation(winx: Winx) -> None:
     np.testing.assert_allclose(np.linalg.det(rotation), 1.0, atol=1e-12)
 
 
-def test_passenger_at_rest_feels_one_g_up_the_spine(winx: Winx) -> None:
-    t = times(1.0, 0.1)
-    motion = seat_motion(winx.geometry, np.zeros((4, t.size, 4)), t)
-    force = motion.specific_force(winx.inertia.gravity)
-    np.testing.assert_allclose(np.linalg.norm(force, axis=1), 9.81 / 9.80665, rtol=1e-12)
-    # at zero stroke the arm rises 0.39 degree, so the spine tilts by as much: +z, pressed in
-    tilt = np.degrees(np.arccos(force[:, 2] / np.linalg.norm(force, axis=1)))
-    np.testing.assert_allclose(tilt, np.degrees(motion.q[0, :, 3]), atol=1e-9)
+def hand_start(data: Path) -> dict[str, np.ndarray | float]:
+    """The seat at the ride's start (s, theta1, theta5, theta6 all 0) by hand, from winx_ride.json.
+
+    The arm's elevation theta4 from the loop's triangle (pivots h apart, arm L5
+    to the rod end, rod end d = L3 + L4 from the lower pivot; law of cosines
+    at the arm pivot, whose angle from the downward column is 90 degrees +
+    theta4); then the chain of winx_ride.md, steps 6 to 9, written out with
+    theta5 = theta6 = 0: the seat point, in the arm's frame, is the hub
+    (L5 + L6 cos phi1, 0, L6 sin phi1) plus the rotor offset (L7 + L8 cos phi2,
+    L8 sin phi2, 0) plus the seat point (L10, 0, -L9) turned by phi2 about z;
+    the arm's frame is the column's turned up by theta4 about y at height L2.
+    Lengths in m, angles in rad; ``x``, ``y``, ``z``: the passenger axes on the ground's.
+    """
+    model = json.loads((data / 'winx' / 'winx_ride.json').read_text())['geometry_model']
+    length = {k: model[k] / 100 for k in model if k.startswith('L') and not k.endswith('_expr')}
+    phi1, phi2 = model['phi1'], model['phi2']
+    h, d, arm = length['L2'] - length['L1'], length['L3'] + length['L4'], length['L5']
+    theta4 = np.arccos((h**2 + arm**2 - d**2) / (2 * h * arm)) - np.pi / 2
+    forward = length['L8'] + length['L10']  # both along the rotor's phi2 direction
+    along = arm + length['L6'] * np.cos(phi1) + length['L7'] + forward * np.cos(phi2)
+    up = length['L6'] * np.sin(phi1) - length['L9']
+    c, s = np.cos(theta4), np.sin(theta4)
+    return {
+        'theta4': theta4,
+        'px': c * along - s * up,
+        'py': forward * np.sin(phi2),
+        'pz': length['L2'] + s * along + c * up,
+        # the seat's x axis (1, 0, 0) turned by phi2 about z, then up by theta4 about y
+        'x': np.array([c * np.cos(phi2), np.sin(phi2), s * np.cos(phi2)]),
+        'y': np.array([-c * np.sin(phi2), np.cos(phi2), -s * np.sin(phi2)]),
+        'z': np.array([-s, 0.0, c]),
+    }
+
+
+def test_seat_start_position_by_hand(winx: Winx, data: Path) -> None:
+    start = hand_start(data)
+    motion = profile_motion(winx.geometry, winx.optimum, np.array([0.0]))
+    assert motion.q[0, 0, 3] == pytest.approx(start['theta4'], abs=1e-12)
+    expected = [start['px'], start['py'], start['pz']]
+    np.testing.assert_allclose(motion.position[0, 0], expected, atol=1e-12)
+    axes = np.stack([start['x'], start['y'], start['z']], axis=1)
+    np.testing.assert_allclose(motion.rotation[0, 0], axes, atol=1e-12)
+
+
+def test_passenger_at_rest_feels_one_g_up_the_spine(winx: Winx, data: Path) -> None:
+    # at rest at the start: f = R^T (0, 0, g) / g, the ground's up on the passenger axes
+    start = hand_start(data)
+    motion = seat_motion(winx.geometry, np.zeros((4, 1, 4)), np.array([0.0]))
+    force = motion.specific_force(winx.inertia.gravity)[0]
+    up = np.array([start['x'][2], start['y'][2], start['z'][2]])
+    np.testing.assert_allclose(force, up, atol=1e-12)
+    assert np.linalg.norm(force) == pytest.approx(1.0, abs=1e-12)
+    # the arm rises 0.39 degree at zero stroke: the spine tilts by as much, +z, pressed in
+    assert np.arccos(force[2]) == pytest.approx(start['theta4'], abs=1e-9)
+    # and in any pose at rest the seat reads 1 g
+    rng = np.random.default_rng(0)
+    poses = np.zeros((4, 50, 4))
+    poses[0] = rng.uniform([-np.pi, 0.0, -np.pi, -np.pi], [np.pi, 0.8, np.pi, np.pi], (50, 4))
+    rest = seat_motion(winx.geometry, poses, np.zeros(50)).specific_force(winx.inertia.gravity)
+    np.testing.assert_allclose(np.linalg.norm(rest, axis=1), 1.0, atol=1e-12)
+
+
+def test_passenger_x_points_forward(winx: Winx, data: Path) -> None:
+    # the column alone turning at 2 rad/s, at the start: the seat point's acceleration is
+    # centripetal, -omega^2 (px, py, 0); the seat faces outward (x is 45 degrees off the
+    # arm), so the spin throws the passenger forward: the seat pushes them back, f_x < 0
+    start, omega = hand_start(data), 2.0
+    driven = np.zeros((4, 1, 4))
+    driven[1, 0, 0] = omega  # theta1's rate
+    motion = seat_motion(winx.geometry, driven, np.array([0.0]))
+    accel = -(omega**2) * np.array([start['px'], start['py'], 0.0])
+    felt = accel + np.array([0.0, 0.0, STANDARD_GRAVITY])
+    expected = [felt @ start['x'], felt @ start['y'], felt @ start['z']]
+    force = motion.specific_force(winx.inertia.gravity)[0] * STANDARD_GRAVITY
+    np.testing.assert_allclose(force, expected, atol=1e-10)
+    assert expected[0] < -2 * STANDARD_GRAVITY
 
 
 def test_sampled_trajectory_matches_profile(winx: Winx) -> None:

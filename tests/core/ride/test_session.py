@@ -81,6 +81,10 @@ def test_ride_report_counts(winx: Winx) -> None:
     text = report.summary()
     assert 'UNSAFE' in text
     assert 'x-:' in text
+    # the ride's time beyond the envelope counts a sample once, beyond on one side or more
+    beyond = report.verdict.violated.any(axis=1)
+    assert f'beyond the envelope on some side {beyond.sum() * 0.01:.2f} s of 30.0 s' in text
+    assert beyond.sum() < report.verdict.violated.sum()  # x- and y+ overlap on this ride
 
 
 def test_read_ride_of_a_bag_without_a_ride(tmp_path: Path) -> None:
