@@ -33,6 +33,7 @@ $(VENV)/.kinestream: $(VENV)/.msgs pyproject.toml
 setup: $(VENV)/.kinestream
 
 WALK := $(DATA)/opensim/gait2392_id
+CUSTOM_RUN := $(DATA)/custom/SideStep_Processed
 
 demo: setup
 	mkdir -p $(DEMO_DIR)
@@ -44,10 +45,17 @@ demo: setup
 		--record $(DEMO_DIR)/subject01_walk1_id_$$(date +%Y%m%d_%H%M%S) --summary \
 		--compare $(DATA)/opensim/opensim_run_inverse_dynamics.sto
 	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) launch_scripts/gait_pipeline.py \
+		--c3d $(DATA)/custom/ChgtDirection04.c3d --model $(CUSTOM_RUN)/BiomechanicalModel.mat \
+		--plates 1=LFoot,2=RFoot --rate 0 --muscles polynomial --p 3 \
+		--record $(DEMO_DIR)/ChgtDirection04_custom_$$stamp \
+		--report $(DEMO_DIR)/ChgtDirection04_custom_$$stamp.png \
+		--custom-results $(CUSTOM_RUN)/ChgtDirection04
+	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) launch_scripts/gait_pipeline.py \
 		--c3d $(DATA)/custom/ChgtDirection04.c3d --tables $(DATA)/custom --model custom \
 		--height 1.78 --mass 80 --plates 1=LFoot,2=RFoot --rate 0 \
 		--muscles music --density 3,3 --record $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp \
-		--report $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp.png
+		--report $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp.png \
+		--custom-results $(CUSTOM_RUN)/ChgtDirection04
 	$(PY) launch_scripts/ride.py --ride $(DATA)/winx/winx_ride.json --duration 30 --rate 0 \
 		--record $(DEMO_DIR)/winx_$$(date +%Y%m%d_%H%M%S) --summary
 
@@ -74,6 +82,7 @@ bench: setup
 	$(PY) bench/static_optimization.py
 	$(PY) bench/music.py
 	$(PY) bench/ride.py
+	$(PY) bench/custom.py
 
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream

@@ -126,6 +126,20 @@ def _markers(path: Path, c3d: Any) -> Markers:  # noqa: ANN401
     return Markers(labels=unique_labels(labels), positions=positions, residuals=residuals)
 
 
+def plate_axes(corners: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(3, 3) a plate's axes in the lab frame, as columns, from its (4, 3) corners.
+
+    x from the middle of corners 2-3 to that of 4-1, y from that of 3-4 to
+    that of 1-2, z = x cross y (the C3D corner order).
+    """
+    x = (corners[3] + corners[0] - corners[1] - corners[2]) / 2
+    y = (corners[0] + corners[1] - corners[2] - corners[3]) / 2
+    z = np.cross(x, y)
+    y = np.cross(z, x)
+    axes = np.stack([x, y, z], axis=1)
+    return np.asarray(axes / np.linalg.norm(axes, axis=0))
+
+
 def _plates(
     path: Path,
     c3d: Any,  # noqa: ANN401
@@ -159,6 +173,12 @@ def _plates(
         loaded &= np.isfinite(cop).all(axis=1) & np.isfinite(free).all(axis=1)
         cop[~loaded] = np.nan
         free[~loaded] = np.nan
+        origins = _parameter(c3d, 'FORCE_PLATFORM', 'ORIGIN')
+        origin = (
+            np.asarray(origins, dtype=np.float64).reshape(3, -1)[:, index] * length
+            if origins is not None and np.size(origins) >= 3 * (index + 1)
+            else None
+        )
         plates.append(
             ForcePlate(
                 name=str(index + 1),
@@ -169,6 +189,7 @@ def _plates(
                 center_of_pressure=cop,
                 free_moment=free,
                 cop_valid=loaded,
+                origin=None if origin is None else plate_axes(corners) @ origin,
             )
         )
     return ForcePlates(

@@ -81,6 +81,10 @@ class ForcePlate:
         free_moment: (S, 3) free moment about the centre of pressure, N m; NaN
             where unloaded.
         cop_valid: (S,) true where the normal force exceeds the loading threshold.
+        origin: (3,) FORCE_PLATFORM:ORIGIN as the file gives it, on the
+            plate's axes (from its corners) in the lab frame, m: the offset
+            between the transducer's origin and the surface centre; None when
+            the file gives none.
 
     """
 
@@ -92,6 +96,7 @@ class ForcePlate:
     center_of_pressure: FloatArray
     free_moment: FloatArray
     cop_valid: BoolArray
+    origin: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -127,8 +127,9 @@ def match_channels(labels: Sequence[str], names: Sequence[str]) -> list[EmgMatch
 
     A label ends in ``<abbreviation>_<side>`` (``Voltage.GM_Droit``); it records
     every muscle whose name is a stem of its abbreviation, a number or not,
-    and the side suffix (``GluteusMaximus1_r``, ``glut_max2_r``). Only
-    channels with at least one such muscle are returned.
+    and the side, as a suffix (``GluteusMaximus1_r``, ``glut_max2_r``) or as
+    CusToM's models put it, a prefix (``RGluteusMaximus1``). Only channels
+    with at least one such muscle are returned.
     """
     matches = []
     for channel, label in enumerate(labels):
@@ -141,7 +142,9 @@ def match_channels(labels: Sequence[str], names: Sequence[str]) -> list[EmgMatch
             continue
         for stem in stems:  # the first stem the model has
             chosen = tuple(
-                m for m, name in enumerate(names) if re.fullmatch(rf'{stem}\d*_{side}', name)
+                m
+                for m, name in enumerate(names)
+                if re.fullmatch(rf'{stem}\d*_{side}|{side.upper()}{stem}\d*', name)
             )
             if chosen:
                 matches.append(EmgMatch(channel, label, abbreviation, side, chosen))

@@ -6,7 +6,10 @@ For each frame, the coordinates q minimise
 
 over the visible markers m (NaN ones are dropped for the frame, and from W)
 and the coordinate tasks c, within the coordinates' ranges, by a projected
-Levenberg-Marquardt iteration warm-started from the previous frame. This is
+Levenberg-Marquardt iteration warm-started from the previous frame (with an
+active set at the range limits, and a faint pull toward the start,
+``ANCHOR_WEIGHT`` W |q - q_start|^2, so that directions the markers leave
+free stay put instead of drifting; the reported cost leaves it out). This is
 OpenSim's InverseKinematicsSolver objective (Simbody's Assembler: a markers
 goal sum w |e|^2 / (2 W) plus each coordinate goal w_c (q_c - v_c)^2 / 2)
 multiplied by 2 W: a coordinate task's weight is relative to the markers'
@@ -74,6 +77,8 @@ VERTICAL = 0.9  # |cos| between a root rotation axis and gravity for it to be th
 TIE = 1e-9  # relative cost difference within which two first-frame minima are equivalent
 NEAR = 1e-6  # rad^2 (m^2): squared distances to the reference this close are the same
 DAMPING = 1e-9
+#: weight of the pull toward a frame's start, per unit of marker weight, m^2/rad^2 (m^2/m^2)
+ANCHOR_WEIGHT = 1e-9
 STALLED = 1e8  # Levenberg-Marquardt damping beyond which no step decreases the cost
 UNIFORM_TOLERANCE = 1e-9  # a Jacobian column equal for every marker: a root translation
 FULL_TURN = 2 * np.pi - 1e-6  # a rotational range this wide is unbounded
@@ -249,7 +254,9 @@ class InverseKinematics:
         generic = np.random.default_rng(0).uniform(-0.1, 0.1, multibody.nq)
         _, jacobian = self.markers_and_jacobian(generic)
         moves = np.abs(jacobian.reshape(len(self.frames), 3, -1)).sum(axis=1) > 0  # (M, n)
-        self.observable = moves.any(axis=0) | np.isin(np.arange(multibody.nq), self.task_index)
+        self._moves = moves
+        self._tasked = np.isin(np.arange(multibody.nq), self.task_index)
+        self.observable = moves.any(axis=0) | self._tasked
         # the root's rotations: they move every marker
         self.root_rotations = np.flatnonzero(moves.all(axis=0) & rotational & self.free)
         self.unobservable = tuple(
@@ -354,11 +361,15 @@ class InverseKinematics:
         rows: BoolArray,
         sqrt_w: FloatArray,
         task_sqrt: FloatArray,
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Marker errors (M, 3), and the weighted residual (R,) and its Jacobian (R, n).
+        *,
+        anchor: tuple[FloatArray, float],
+    ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+        """Marker errors (M, 3), the weighted residual (R,) and its Jacobian (R, n), and the cost.
 
         ``rows``: (3M,) the visible markers' coordinates; ``sqrt_w`` their
         square-root weights; ``task_sqrt`` (T,) the coordinate tasks'.
+        ``anchor``: the start and the square root of its weight; its rows end
+        the residual, and the cost leaves them out.
         """
         positions, jacobian = self.markers_and_jacobian(q)
         errors = positions - targets
@@ -369,7 +380,11 @@ class InverseKinematics:
                 [residual, task_sqrt * (q[self.task_index] - self.task_values)]
             )
             weighted = np.vstack([weighted, self._task_rows * task_sqrt[:, None]])
-        return errors, residual, weighted
+        cost = float(residual @ residual)
+        start, anchor_sqrt = anchor
+        residual = np.concatenate([residual, anchor_sqrt * (q - start)])
+        weighted = np.vstack([weighted, anchor_sqrt * np.eye(len(q))])
+        return errors, residual, weighted, cost
 
     def solve_frame(
         self,
@@ -382,11 +397,12 @@ class InverseKinematics:
     ) -> FrameFit:
         """One frame: (M, 3) matched targets (NaN: occluded), m, from start q (n,).
 
-        The iteration ends when a step moves every coordinate by less than
-        ``step_tolerance`` (rad or m) or decreases the cost by less than
-        ``cost_tolerance`` of it (converged), when no damped step decreases
-        the cost (converged: a minimum to rounding), or after
-        ``max_iterations`` (not converged).
+        Each step leaves out the coordinates held at a range limit that the
+        descent would cross (an active set). The iteration ends when a step
+        moves every coordinate by less than ``step_tolerance`` (rad or m) or
+        decreases the cost by less than ``cost_tolerance`` of it (converged),
+        when no damped step decreases the cost (converged: a minimum to
+        rounding), or after ``max_iterations`` (not converged).
         """
         targets = np.asarray(targets, dtype=np.float64)
         visible = np.isfinite(targets).all(axis=1)
@@ -396,9 +412,17 @@ class InverseKinematics:
         task_sqrt = np.sqrt(total * self.task_weights)
         low, high = self.low, self.high
         q = np.clip(np.asarray(q, dtype=np.float64), low, high)
-        errors, residual, jacobian = self._evaluate(q, targets, rows, sqrt_w, task_sqrt)
-        cost = float(residual @ residual)
-        observed = self.free & (np.abs(jacobian).sum(axis=0) > 0)
+        # a faint pull toward the start: where the markers leave a direction free (a trunk
+        # twisting one way at the lumbar joint and back at the thoracic), it stays where it was
+        anchor = (q.copy(), float(np.sqrt(total * ANCHOR_WEIGHT)))
+        errors, residual, jacobian, cost = self._evaluate(
+            q, targets, rows, sqrt_w, task_sqrt, anchor=anchor
+        )
+        objective = float(residual @ residual)
+        # the coordinates the visible markers (or tasks) depend on, structurally: at a pose
+        # where a coordinate's column happens to vanish (a glenohumeral J1 while J2 is 0) it is
+        # still solved for
+        observed = self.free & (self._moves[visible].any(axis=0) | self._tasked)
         j = jacobian[:, observed]
         damping = 1e-6
         iterations = 0
@@ -407,22 +431,32 @@ class InverseKinematics:
             iterations += 1
             hessian = j.T @ j
             gradient = j.T @ residual
-            step = np.linalg.solve(
-                hessian + (damping * np.diag(hessian) + DAMPING) * np.eye(len(gradient)), -gradient
+            # coordinates held at a range limit that the descent would cross: out of this step
+            # (a step clipped at the limit would only creep along it)
+            current = q[observed]
+            held = ((current <= low[observed]) & (gradient > 0)) | (
+                (current >= high[observed]) & (gradient < 0)
+            )
+            moving = ~held
+            step = np.zeros(len(gradient))
+            sub = hessian[np.ix_(moving, moving)]
+            step[moving] = np.linalg.solve(
+                sub + (damping * np.diag(sub) + DAMPING) * np.eye(len(sub)), -gradient[moving]
             )
             trial = q.copy()
-            trial[observed] = np.clip(q[observed] + step, low[observed], high[observed])
-            trial_errors, trial_residual, trial_jacobian = self._evaluate(
-                trial, targets, rows, sqrt_w, task_sqrt
+            trial[observed] = np.clip(current + step, low[observed], high[observed])
+            trial_errors, trial_residual, trial_jacobian, trial_cost = self._evaluate(
+                trial, targets, rows, sqrt_w, task_sqrt, anchor=anchor
             )
-            trial_cost = float(trial_residual @ trial_residual)
-            if trial_cost <= cost:
+            trial_objective = float(trial_residual @ trial_residual)
+            if trial_objective <= objective:
                 moved = np.abs(trial - q).max()
-                decrease = cost - trial_cost
-                q, errors, residual, cost = trial, trial_errors, trial_residual, trial_cost
+                decrease = objective - trial_objective
+                q, errors, residual = trial, trial_errors, trial_residual
+                objective, cost = trial_objective, trial_cost
                 j = trial_jacobian[:, observed]
                 damping = max(damping / 10, 1e-12)
-                if moved < step_tolerance or decrease <= cost_tolerance * cost:
+                if moved < step_tolerance or decrease <= cost_tolerance * objective:
                     converged = True
                     break
             else:

@@ -249,6 +249,11 @@ class MusclePaths:
                         result[m, self._index[coordinate]] = True
         return result
 
+    def crossed(self) -> tuple[str, ...]:
+        """The coordinates some muscle's path depends on (:meth:`structure`), in model order."""
+        used = np.flatnonzero(self.structure().any(axis=0))
+        return tuple(self.multibody.coordinates[j] for j in used)
+
     def _locations(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
         locations = self._fixed.copy()

@@ -517,7 +517,11 @@ class _Block:
         bounds: FloatArray,
         p: float,
     ) -> tuple[FloatArray, str, int]:
-        """Minimise sum |x|^p by SQP with an Armijo line search, from the p = 2 solution."""
+        """Minimise sum |x|^p by SQP with an Armijo line search, from the p = 2 solution.
+
+        A step whose quadratic programme fails ends the iteration at the last
+        (feasible) iterate.
+        """
         z, status, total = self._quadratic(programme, coefficients, target, bounds)
         if status != SOLVED:
             return z, status, total
@@ -539,7 +543,9 @@ class _Block:
             )
             total += iterations
             if status != SOLVED:
-                return z, status, total
+                # HiGHS can cycle on a degenerate step (overflow's exact penalty): the last
+                # iterate is feasible and no worse than the p = 2 start; it stands
+                break
             direction = candidate - z
             now, slope = cost(z), float((gradient + penalty) @ direction)
             step = 1.0

@@ -88,8 +88,16 @@ def read_muscle_forces(bag: Path, *, topic: str = TOPIC) -> MuscleRecording:
 
 
 def side_of(name: str) -> str:
-    """'r', 'l' or '' from a muscle name's ``_r`` / ``_l`` suffix."""
-    return name[-1] if name[-2:] in {'_r', '_l'} else ''
+    """'r', 'l' or '' from a muscle name's side.
+
+    OpenSim's names end ``_r`` / ``_l``; CusToM's start ``R`` / ``L`` before a
+    capital (RGluteusMinimus1).
+    """
+    if name[-2:] in {'_r', '_l'}:
+        return name[-1]
+    if len(name) > 1 and name[0] in 'RL' and name[1].isupper():
+        return name[0].lower()
+    return ''
 
 
 def muscle_groups(paths: MusclePaths) -> dict[str, list[int]]:
@@ -136,6 +144,7 @@ def write_report(
     *,
     groups: Mapping[str, Sequence[int]],
     emg: tuple[FloatArray, FloatArray, Sequence[EmgMatch]] | None = None,
+    reference: tuple[str, FloatArray, FloatArray] | None = None,
     title: str = '',
 ) -> list[EmgComparison]:
     """Write the PNG report (never over an existing file); the EMG comparisons.
@@ -145,6 +154,8 @@ def write_report(
         path: the PNG to create.
         groups: {label: muscle indices}, one panel each (:func:`muscle_groups`).
         emg: sample times (S,) s, envelopes (S, C) and the C channels' matches.
+        reference: another solution of the same muscles to draw beside: its
+            name, times (R,) s and forces (R, M), N (dashed, the same colours).
         title: the figure's title.
 
     Raises:
@@ -162,9 +173,19 @@ def write_report(
     overflow = _spans(recording.times, np.array([s != 'solved' for s in recording.statuses]))
     for ax, (label, members) in zip(cells, groups.items(), strict=False):
         for m in members:
-            ax.plot(
+            (line,) = ax.plot(
                 recording.times, recording.forces[:, m], linewidth=0.9, label=recording.names[m]
             )
+            if reference is not None:
+                ax.plot(
+                    reference[1],
+                    reference[2][:, m],
+                    linewidth=0.7,
+                    linestyle='--',
+                    color=line.get_color(),
+                )
+        if reference is not None:
+            ax.plot([], [], color='grey', linestyle='--', linewidth=0.7, label=reference[0])
         for start, end in overflow:
             ax.axvspan(start, end, color='tab:red', alpha=0.08, linewidth=0)
         ax.set_title(f'{label}: muscle forces', fontsize=9)

@@ -18,6 +18,7 @@ import numpy as np
 from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.id_tool import in_range, smoothed_trajectory
 from kinestream.core.model.actuators import read_actuators, root_residuals
+from kinestream.core.model.custom_mat import is_custom_model
 from kinestream.core.model.external_loads import body_loads
 from kinestream.core.model.loading import load_model, load_paths
 from kinestream.core.recruitment import QUADRATIC, StaticOptimization
@@ -92,7 +93,8 @@ def load_static_optimization(
     """The static optimisation of a model named as the nodes name it.
 
     Args:
-        model: an .osim file, or ``custom``: CusToM's legs from the following four.
+        model: an .osim file, a CusToM model (.mat), or ``custom``: CusToM's legs from
+            the following four.
         tables: CusToM's tables folder (``custom`` only).
         height: the subject's height, m (``custom`` only).
         mass: the subject's mass, kg (``custom`` only).
@@ -103,17 +105,20 @@ def load_static_optimization(
         criterion: :class:`~kinestream.core.recruitment.Polynomial` or ``MinMax``.
         physiology: rigid-tendon force-length-velocity capacities.
 
+    A CusToM model (.mat) without ``actuators`` recruits for the coordinates its
+    muscles cross only, as CusToM does; the others are left free.
+
     """
     osim = load_model(model, tables=tables, height=height, mass=mass, calibration=calibration)
     if actuators:
         chosen = read_actuators(Path(actuators))
     else:
         chosen = root_residuals(osim) if residuals else ()
+    paths = load_paths(model, tables=tables, height=height, calibration=calibration, osim=osim)
+    # CusToM's own models: the torques of the joints the muscles cross, as CusToM's equalities
+    crossed = paths.crossed() if is_custom_model(model) and not actuators else None
     return StaticOptimization(
-        load_paths(model, tables=tables, height=height, calibration=calibration, osim=osim),
-        chosen,
-        criterion=criterion,
-        physiology=physiology,
+        paths, chosen, criterion=criterion, physiology=physiology, coordinates=crossed
     )
 
 

@@ -202,12 +202,17 @@ def ride_optimise(argv: list[str]) -> int:
 
 def music_build(argv: list[str]) -> int:
     """``kinestream music-build``: a MusIC database into the cache, on every core."""
+    from kinestream.core.model.loading import CUSTOM, muscle_physiology  # noqa: PLC0415
     from kinestream.core.music import DEFAULT_DENSITY, build_database, densities  # noqa: PLC0415
     from kinestream.core.recruitment import Polynomial  # noqa: PLC0415
     from kinestream.core.so_tool import load_static_optimization  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(prog='kinestream music-build', description=__doc__)
-    parser.add_argument('--model', required=True, help='OpenSim model (.osim), or custom')
+    parser.add_argument(
+        '--model',
+        required=True,
+        help="OpenSim model (.osim), CusToM's own (BiomechanicalModel.mat), or custom",
+    )
     parser.add_argument('--tables', default=None, help='CusToM tables folder (custom)')
     parser.add_argument('--height', type=float, default=0.0, help='m (custom)')
     parser.add_argument('--mass', type=float, default=0.0, help='kg (custom)')
@@ -217,7 +222,7 @@ def music_build(argv: list[str]) -> int:
     parser.add_argument('--density', type=densities, default=DEFAULT_DENSITY, help='k1,k2')
     parser.add_argument('--workers', type=int, default=0, help='processes (0: every core)')
     args = parser.parse_args(argv)
-    custom = args.model == 'custom'
+    custom = args.model == CUSTOM
     optimization = load_static_optimization(
         model=args.model,
         tables=args.tables if custom else None,
@@ -226,7 +231,7 @@ def music_build(argv: list[str]) -> int:
         calibration=args.calibration,
         actuators=args.actuators,
         criterion=Polynomial(args.p),
-        physiology=not custom,
+        physiology=muscle_physiology(args.model),
     )
     database = build_database(optimization, density=args.density, workers=args.workers or None)
     built = 'from the cache' if database.from_cache else f'built in {database.seconds:.1f} s'

@@ -5,6 +5,8 @@ r"""Gait pipeline: replay -> inverse dynamics -> record, streaming, on OpenSim d
     gait_pipeline.py --model OSIM --coordinates MOT --grf MOT --loads XML --record DIR
     gait_pipeline.py --c3d C3D --model custom --height H --mass M --plates 1=LFoot,2=RFoot \
                      --record DIR
+    gait_pipeline.py --c3d C3D --model BiomechanicalModel.mat --plates 1=LFoot,2=RFoot \
+                     --record DIR
                      [--rate R] [--cutoff HZ] [--window N] [--compare STO] [--summary]
                      [--muscles polynomial|minmax|music [--p P] [--density K1,K2]
                       [--actuators XML] [--report PNG]]
@@ -19,11 +21,13 @@ With --c3d and --model custom: CusToM's legs for --height and --mass, calibrated
 first on the capture (markers and segment length factors; RMS residual printed
 before and after, the calibration saved beside the bag), then markers and
 plates replayed, IK and ID nodes; --plates assigns plates to bodies (1=LFoot,2=RFoot).
+With --c3d and --model BiomechanicalModel.mat: CusToM's own model, calibrated
+by CusToM already (:mod:`kinestream.core.model.custom_mat`), the same way.
 With --compare, prints the largest difference of the recorded torques to an
 OpenSim inverse-dynamics output (.sto), per coordinate, on the frames they share.
 With --muscles, a muscle-force node recruits the muscles of every frame
 (static optimisation; OpenSim muscle physiology for .osim models, CusToM's plain
-maximal forces for custom) and /muscles/forces is recorded too. With
+maximal forces for its models) and /muscles/forces is recorded too. With
 --muscles music, MusIC at --density K1,K2 stands in for the polynomial
 criterion of --p: its database is built first (on every core, with a
 progress bar) unless the cache (KINESTREAM_CACHE, else ~/.cache/kinestream)
@@ -40,15 +44,24 @@ from pathlib import Path
 
 import numpy as np
 
-from kinestream.core.bag.reader import read_messages
+from kinestream.core.bag.reader import header_seconds, read_decoded, read_messages
 from kinestream.core.c3d import read_c3d
 from kinestream.core.calibration import calibrate_scaled
 from kinestream.core.cdr import deserialize
+from kinestream.core.custom_tool import compare_to_custom
 from kinestream.core.emg import emg_channels
 from kinestream.core.errors import KinestreamError
 from kinestream.core.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
-from kinestream.core.model.loading import CUSTOM, ModelSettings, load_paths, save_calibration
+from kinestream.core.model.custom_mat import is_custom_model, read_custom_model
+from kinestream.core.model.loading import (
+    CUSTOM,
+    ModelSettings,
+    load_model,
+    load_paths,
+    muscle_physiology,
+    save_calibration,
+)
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.music import DEFAULT_DENSITY, build_database, densities
 from kinestream.core.opensim_files import read_table
@@ -75,6 +88,7 @@ ANALOGS = '/mocap/analogs'
 ENVELOPES = '/emg/envelopes'
 MUSCLES = '/muscles/forces'
 DIAGNOSTICS = '/diagnostics'
+WITHIN = 0.05  # of CusToM's peak force, RMS: the issue's measure
 MUSCLE_METHODS = ('polynomial', 'minmax', 'music')
 
 
@@ -113,6 +127,46 @@ def compare(bag: str, reference: str) -> float:
         print(f'{unknown} frames with NaN torques (invalid kinematics) left out')
     print(f'largest torque difference: {worst:.4f} N m (N)')
     return worst
+
+
+def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) -> None:
+    """The recorded leg torques and muscle forces against CusToM's own results of the trial."""
+    torques = [m for _, _, m in read_decoded(args.record, topics=[TORQUES])]
+    muscles = [m for _, _, m in read_decoded(args.record, topics=[MUSCLES])]
+    custom = read_custom_model(Path(args.custom_results).parent / 'BiomechanicalModel.mat')
+    times = np.array([header_seconds(m) for m in torques])
+    names: list[str] = list(muscles[0].name) if muscles else []
+    forces = None
+    if muscles:
+        by_time = {round(header_seconds(m), 6): np.asarray(m.force) for m in muscles}
+        forces = np.stack([by_time.get(round(t, 6), np.full(len(names), np.nan)) for t in times])
+    comparison = compare_to_custom(
+        args.custom_results,
+        custom,
+        model=load_model(**model_settings(args, model)),
+        times=times,
+        coordinates=list(torques[0].name),
+        tau=np.stack([m.effort for m in torques]),
+        muscles=names,
+        forces=forces,
+        rate=1.0 / float(np.median(np.diff(times))),
+    )
+    frames, solved = comparison.frames
+    print(f"against CusToM's results in {args.custom_results} ({frames} frames):")
+    print(
+        '  leg joint torques, RMS difference / CusToM peak: '
+        + ', '.join(
+            f'{name} {value:.0%}'
+            for name, value in zip(comparison.joints, comparison.torques, strict=True)
+        )
+    )
+    if forces is not None:
+        within = int((comparison.forces <= WITHIN).sum())
+        print(
+            f'  muscle forces on the {solved} frames CusToM solved: {within} of '
+            f'{len(comparison.muscles)} within 5% of their peak (RMS), median '
+            f'{float(np.nanmedian(comparison.forces)):.1%}'
+        )
 
 
 def calibration_path(args: argparse.Namespace) -> Path:
@@ -158,12 +212,40 @@ def calibrate(args: argparse.Namespace) -> Path:
     return path
 
 
+def check_capture_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The options of a --c3d run, checked (a bad plate body fails before any calibration)."""
+    legs = args.model == CUSTOM  # CusToM's legs from the tables: calibrated on the capture first
+    if legs and calibration_path(args).exists():
+        parser.error(f'{calibration_path(args)}: exists (a calibration is never overwritten)')
+    if not args.plates:
+        parser.error('--c3d needs --plates')
+    if not legs and not is_custom_model(args.model):
+        parser.error("--c3d needs --model BiomechanicalModel.mat (CusToM's) or custom")
+    if legs and not (args.height > 0 and args.mass > 0):
+        parser.error('--c3d with --model custom needs --height and --mass')
+    if args.plates != 'auto':
+        bodies = (
+            custom_leg_model(args.tables, height=args.height, mass=args.mass).bodies
+            if legs
+            else read_custom_model(args.model).osim.bodies
+        )
+        unknown = [b for b in parse_assignment(args.plates.split(',')).values() if b not in bodies]
+        if unknown:
+            parser.error(
+                f'--plates: no body {", ".join(unknown)} in the model ({", ".join(bodies)})'
+            )
+
+
 def parse(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options, checked (a bad plate body fails before any calibration)."""
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
-    parser.add_argument('--model', required=True, help='OpenSim model (.osim), or custom')
+    parser.add_argument(
+        '--model',
+        required=True,
+        help="OpenSim model (.osim), CusToM's own (BiomechanicalModel.mat), or custom",
+    )
     inputs = parser.add_mutually_exclusive_group(required=True)
     inputs.add_argument('--coordinates', help='OpenSim coordinates (.mot/.sto)')
     inputs.add_argument('--trc', help='OpenSim markers (.trc): inverse kinematics first')
@@ -192,6 +274,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument('--compare', default='', help='OpenSim ID output (.sto) to compare with')
     parser.add_argument(
+        '--custom-results',
+        default='',
+        help="CusToM's results folder of the trial (beside its BiomechanicalModel.mat), to "
+        'compare the leg torques and muscle forces with (and draw its forces in --report)',
+    )
+    parser.add_argument(
         '--muscles',
         choices=MUSCLE_METHODS,
         help='also recruit the muscles: static optimisation (polynomial or min/max), or MusIC',
@@ -215,23 +303,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         parser.error('--record DIR is required: the pipeline ends when its recording is complete')
     if args.report and not args.muscles:
         parser.error('--report needs --muscles')
-    if args.c3d and calibration_path(args).exists():
-        parser.error(f'{calibration_path(args)}: exists (a calibration is never overwritten)')
     if args.report and Path(args.report).exists():
         parser.error(f'--report {args.report}: exists (a report is never overwritten)')
-    if args.c3d and (
-        args.model != CUSTOM or not (args.height > 0 and args.mass > 0) or not args.plates
-    ):
-        parser.error('--c3d needs --model custom, --height, --mass and --plates')
-    if not args.c3d and not (args.grf and args.loads):
+    if args.c3d:
+        check_capture_options(parser, args)
+    elif not (args.grf and args.loads):
         parser.error('--trc and --coordinates need --grf and --loads')
-    if args.c3d and args.plates != 'auto':
-        bodies = custom_leg_model(args.tables, height=args.height, mass=args.mass).bodies
-        unknown = [b for b in parse_assignment(args.plates.split(',')).values() if b not in bodies]
-        if unknown:
-            parser.error(
-                f'--plates: no body {", ".join(unknown)} in the model ({", ".join(bodies)})'
-            )
     return args
 
 
@@ -259,7 +336,7 @@ def prepare_music(args: argparse.Namespace, model: dict[str, object]) -> None:
         **model_settings(args, model),
         actuators=args.actuators,
         criterion=Polynomial(args.p),
-        physiology=args.model != CUSTOM,
+        physiology=muscle_physiology(args.model),
     )
     database = build_database(optimization, density=args.density)
     built = 'from the cache' if database.from_cache else f'built in {database.seconds:.1f} s'
@@ -270,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the pipeline; the exit code of the first node that failed, else 0."""
     args = parse(argv)
     model: dict[str, object] = {'model': args.model}
-    if args.c3d:
+    if args.c3d and args.model == CUSTOM:
         model |= {'custom_tables': args.tables, 'height': args.height, 'mass': args.mass}
         model['calibration'] = str(calibrate(args))
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
@@ -294,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
             'method': args.muscles,
             'p': args.p,
             'actuators': args.actuators,
-            'physiology': args.model != CUSTOM,
+            'physiology': muscle_physiology(args.model),
         }
         wiring['muscle_forces'] = Wiring(
             node='muscle_forces', subscribes=(KINEMATICS, TORQUES), publishes=(MUSCLES,)
@@ -357,6 +434,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if code == 0 and args.compare:
         compare(args.record, args.compare)
+    if code == 0 and args.custom_results:
+        print_custom_comparison(args, model)
     if code == 0 and args.report:
         try:
             write_muscle_report(args, model)
@@ -374,6 +453,7 @@ def write_muscle_report(args: argparse.Namespace, model: dict[str, object]) -> N
         Path(args.report),
         paths=paths,
         c3d=Path(args.c3d) if args.c3d else None,
+        custom_results=Path(args.custom_results) if args.custom_results else None,
     )
     print(f'report: {args.report}')
     for comparison in comparisons:

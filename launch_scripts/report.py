@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Reports of a recording: PNG figures of every stream it holds and one HTML page.
 
-    report.py BAG --out DIR [--model OSIM | --model custom --height H ...] [--c3d C3D]
+    report.py BAG --out DIR [--model OSIM | --model MAT | --model custom --height H ...]
+              [--c3d C3D] [--custom-results DIR]
 
 Writes into the new directory DIR: markers.png (marker gaps), kinematics.png
 (joint angles and torques), muscles.png (forces by muscle group, with the
@@ -48,7 +49,15 @@ def main(argv: list[str] | None = None) -> int:
         if MUSCLES not in bag_info(args.bag).message_counts:
             return []
         figure = out / 'muscles.png'
-        comparisons.extend(report(args.bag, figure, paths=model_paths(args), c3d=args.c3d))
+        comparisons.extend(
+            report(
+                args.bag,
+                figure,
+                paths=model_paths(args),
+                c3d=args.c3d,
+                custom_results=args.custom_results,
+            )
+        )
         text = tuple(
             f'EMG {c.match.label}: r = {c.correlation:.2f} with the predicted activation'
             for c in comparisons

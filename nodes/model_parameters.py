@@ -26,8 +26,8 @@ def declare_model(node: Node) -> OsimModel:
 def model_settings(node: Node) -> ModelSettings:
     """Declare the model parameters and return their values.
 
-    ``model`` (.osim, or ``custom``), ``custom_tables``, ``height`` (m),
-    ``mass`` (kg), ``calibration`` (a calibration file, for ``custom``).
+    ``model`` (.osim, a CusToM BiomechanicalModel.mat, or ``custom``), ``custom_tables``,
+    ``height`` (m), ``mass`` (kg), ``calibration`` (a calibration file, for ``custom``).
 
     Raises:
         KinestreamError: no model given.
@@ -35,7 +35,7 @@ def model_settings(node: Node) -> ModelSettings:
     """
     model = str(node.declare_parameter('model', '').value)
     if not model:
-        msg = 'parameter model: give the .osim model, or custom'
+        msg = 'parameter model: give the .osim model, a CusToM BiomechanicalModel.mat, or custom'
         raise KinestreamError(msg)
     return ModelSettings(
         model=model,

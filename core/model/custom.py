@@ -12,7 +12,7 @@ marks a negative product of inertia). The result is an
 :func:`~kinestream.core.model.multibody.build_multibody` like an OpenSim model.
 
 Per leg: hip (flexion z, adduction x, rotation y), knee (z), ankle (flexion z,
-then a fixed quarter turn about z, then subtalar x); a free pelvis.
+subtalar x, then a fixed quarter turn about z, as CusToM composes them); a free pelvis.
 """
 
 from __future__ import annotations
@@ -44,6 +44,19 @@ if TYPE_CHECKING:
     FloatArray = npt.NDArray[np.float64]
 
 REFERENCE_HEIGHT = 1.80  # m
+#: each leg coordinate here, by the CusToM solid that carries it in CusToM's own models
+SOLID_COORDINATES = {
+    f'{side}{solid}': f'{coordinate}_{side.lower()}'
+    for side in 'RL'
+    for solid, coordinate in (
+        ('Hip_J1', 'hip_flexion'),
+        ('Hip_J2', 'hip_adduction'),
+        ('Thigh', 'hip_rotation'),
+        ('Shank', 'knee_angle'),
+        ('Ankle_J1', 'ankle_angle'),
+        ('Foot', 'subtalar_angle'),
+    )
+}
 GRAVITY = np.array([0.0, 0.0, -9.81])  # CusToM's ground has z up
 MIRROR = np.array([1.0, 1.0, -1.0])
 X, Y, Z = np.eye(3)
@@ -299,11 +312,13 @@ def custom_leg_model(
                 f'ankle_{s}',
                 frame(f'shank_ankle_{s}', shank, 'Shank_AnkleJointNode'),
                 frame(f'foot_ankle_{s}', foot, 'Foot_AnkleJointNode'),
-                # ankle flexion, CusToM's fixed quarter turn about z, then subtalar
+                # ankle flexion, subtalar, then CusToM's fixed quarter turn about z: CusToM
+                # turns a solid after its joint's rotation (its model files, checked on its
+                # BiomechanicalModel.mat to 1e-15 m), so subtalar is about the ankle frame's x
                 [
                     (az, f'ankle_angle_{s}', limits('RAnkle_J1')),
-                    (Z, np.pi / 2, None),
                     (ax, f'subtalar_angle_{s}', limits('RFoot')),
+                    (Z, np.pi / 2, None),
                 ],
             ),
         ]

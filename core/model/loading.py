@@ -1,6 +1,9 @@
-"""Which model a node or script uses: an OpenSim file, or CusToM's legs, calibrated or not.
+"""Which model a node or script uses: an OpenSim file, CusToM's own, or CusToM's legs.
 
-A calibration file (JSON, written by :func:`save_calibration`) holds the
+A model is named by an .osim file, a CusToM BiomechanicalModel.mat (its
+calibrated model, :mod:`kinestream.core.model.custom_mat`), or ``custom``:
+the legs-only model generated from CusToM's tables, calibrated or not. A
+calibration file (JSON, written by :func:`save_calibration`) holds the
 segment length factors and the marker placements of a CusToM calibration.
 """
 
@@ -15,6 +18,7 @@ import numpy as np
 
 from kinestream.core.errors import ModelError
 from kinestream.core.model.custom import custom_leg_model
+from kinestream.core.model.custom_mat import is_custom_model, read_custom_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import Marker, read_osim
 from kinestream.core.muscles import MusclePaths, custom_leg_muscles, read_muscles
@@ -26,6 +30,11 @@ if TYPE_CHECKING:
     from kinestream.core.muscles import Muscle
 
 CUSTOM = 'custom'
+
+
+def muscle_physiology(model: str) -> bool:
+    """Whether the model's muscles have force-length-velocity curves: OpenSim's, not CusToM's."""
+    return model != CUSTOM and not is_custom_model(model)
 
 
 class ModelSettings(TypedDict):
@@ -81,7 +90,7 @@ def load_muscles(
     height: float = 0.0,
     calibration: Path | str | None = None,
 ) -> tuple[Muscle, ...]:
-    """The muscles of an OpenSim model file, or CusToM's leg muscles for ``custom``.
+    """The muscles of an .osim or a CusToM model (.mat), or CusToM's legs' for ``custom``.
 
     CusToM's muscle points scale with height only (a calibration's segment
     factors are not applied to them); the height comes from the calibration
@@ -91,6 +100,8 @@ def load_muscles(
         ModelError: missing or malformed input, naming it.
 
     """
+    if is_custom_model(model):
+        return read_custom_model(model).muscles
     if model != CUSTOM:
         return read_muscles(Path(model))
     if tables is None:
@@ -108,7 +119,7 @@ def load_model(
     mass: float = 0.0,
     calibration: Path | str | None = None,
 ) -> OsimModel:
-    """An OpenSim model file, or ``custom``: CusToM's legs from ``tables`` for height and mass.
+    """An OpenSim model file, a CusToM model (.mat), or ``custom``: CusToM's legs from ``tables``.
 
     With ``calibration``, the calibrated segment factors and marker placements
     are applied (height and mass come from the file when not given).
@@ -121,7 +132,7 @@ def load_model(
         if calibration:
             msg = f'calibration {calibration}: only for the {CUSTOM} model'
             raise ModelError(msg)
-        return read_osim(model)
+        return read_custom_model(model).osim if is_custom_model(model) else read_osim(model)
     saved = _read_calibration(calibration)
     height = height or float(saved.get('height_m', 0.0))
     mass = mass or float(saved.get('mass_kg', 0.0))
@@ -158,7 +169,8 @@ def load_paths(
     """The muscles of a model on it (:func:`load_model`, :func:`load_muscles`).
 
     Args:
-        model: an .osim file, or ``custom``: CusToM's legs from the next four.
+        model: an .osim file, a CusToM model (.mat), or ``custom``: CusToM's legs from
+            the next four.
         tables: CusToM's tables folder (``custom`` only).
         height: the subject's height, m (``custom`` only).
         mass: the subject's mass, kg (``custom`` only).

@@ -147,6 +147,16 @@ def test_ride_unknown_parameter_is_named(tmp_path: Path, data: Path) -> None:
     assert 'omega_2' in result.stderr
 
 
+def safety_channel(ws) -> dict:
+    """The channel of /ride/safety, from the server's advertisements."""
+    while True:
+        message = ws.recv(timeout=30)
+        if isinstance(message, str) and json.loads(message).get('op') == 'advertise':
+            for advertised in json.loads(message)['channels']:
+                if advertised['topic'] == '/ride/safety':
+                    return advertised
+
+
 def test_ride_live_in_foxglove(data: Path) -> None:
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
@@ -170,13 +180,11 @@ def test_ride_live_in_foxglove(data: Path) -> None:
                     raise
                 time.sleep(0.2)
         with ws:
-            channel = None
-            while channel is None:
-                message = ws.recv(timeout=30)
-                if isinstance(message, str) and json.loads(message).get('op') == 'advertise':
-                    for advertised in json.loads(message)['channels']:
-                        if advertised['topic'] == '/ride/safety':
-                            channel = advertised
+            safety_channel(ws)
+        # subscribe on a connection made once the channel exists: foxglove-sdk 0.30 can answer
+        # a subscription to a channel advertised a moment before with "unknown channel"
+        with connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.sdk.v1']) as ws:
+            channel = safety_channel(ws)
             subscription = {'id': 1, 'channelId': channel['id']}
             ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [subscription]}))
             while True:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import Spinner
+from conftest import Spinner, wait_for
 from rclpy.parameter import Parameter
 from websockets.sync.client import connect
 
@@ -62,6 +62,10 @@ def test_bridge_serves_the_ride_to_a_websocket_client(ros_context, data: Path) -
     spinner = Spinner(ros_context, [bridge, safety, replay])
     received: dict[str, list] = {topic: [] for topic in WANTED}
     try:
+        # connect once the channels exist: foxglove-sdk 0.30 can answer a subscription to a
+        # channel it advertised to a connected client a moment before with "unknown channel"
+        # (seen in one of three runs on two busy cores); those advertised at connection are known
+        wait_for(lambda: set(WANTED) <= set(bridge.channels), TIMEOUT, 'the bridged channels')
         with connect(f'ws://127.0.0.1:{bridge.port}', subprotocols=[PROTOCOL]) as ws:
             channels = advertised(ws, WANTED)
             for topic in WANTED:
