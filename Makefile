@@ -12,7 +12,7 @@ MSG_SOURCES := $(wildcard msgs/*/CMakeLists.txt msgs/*/package.xml msgs/*/msg/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export KINESTREAM_DATA := $(DATA)
 
-.PHONY: all setup demo test bench lint clean chromium
+.PHONY: all setup demo test bench lint clean chromium iproute2
 
 all: test
 
@@ -64,7 +64,12 @@ chromium:
 	command -v chromium >/dev/null || { apt-get update -qq && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
-test: setup chromium
+# the network isolation test makes a network namespace and a veth pair with ip (iproute2)
+iproute2:
+	command -v ip >/dev/null || { apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null; }
+
+test: setup chromium iproute2
 	$(PY) -m pytest -q tests
 
 # OpenSim, for the benchmarks' reference column only, in a venv of its own (optional:

@@ -12,7 +12,8 @@ Prints:
    cost per sample in-process;
 3. the monitor node judging a 1 kHz stream in real time (ride.py graph with
    recorder, 20 s): its per-sample processing time (receipt to publish, as
-   each RideSafety message reports it), p50, p99, max; target p99 <= 1 ms;
+   each RideSafety message reports it), p50, p99, max; target p99 <= 1 ms,
+   the period; and its stale verdicts (none once the stream has started);
 4. dynamics: inverse dynamics along the ride; forward simulation with the
    drive forces, Baumgarte and projection, over 30 s and 180 s: constraint
    drift, trajectory error, wall time; with the drives' servos (10 rad/s)
@@ -174,9 +175,11 @@ def node_section() -> None:
         ]
     processing = np.array([v.processing_time for v in verdicts if not v.stale])
     stale = sum(v.stale for v in verdicts)
+    false = sum(v.stale for v in verdicts if v.samples)  # the stream never stopped
     p99 = np.percentile(processing, 99)
     print(
-        f'   {len(processing)} verdicts ({stale} stale): processing median '
+        f'   {len(processing)} verdicts ({stale} stale, {false} after the first sample): '
+        f'processing median '
         f'{np.median(processing) * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms, max '
         f'{processing.max() * 1e3:.3f} ms (target p99 <= 1 ms: {1e-3 / p99:.1f}x)'
     )

@@ -1,4 +1,4 @@
-"""Records of a motion capture: marker trajectories, force plates and analog channels.
+"""Records of a motion capture: markers, force plates, analog channels, segment poses and events.
 
 Every array has time on axis 0. Positions are in metres and forces in newtons,
 in the lab frame of the capture; times are seconds on the capture's own
@@ -126,6 +126,53 @@ class Analogs:
 
 
 @dataclass(frozen=True, slots=True)
+class Rotations:
+    """Poses of segments (a C3D file's ROTATION group), sub-sampled like the analogs.
+
+    Attributes:
+        sampling: timeline of the samples (ROTATION:RATIO samples per point frame).
+        labels: segment labels, length R, unique.
+        rotation: (S, R, 3, 3) orientation of each segment: its axes in the
+            lab frame as columns; NaN where invalid.
+        translation: (S, R, 3) origin of each segment in the lab frame, m;
+            NaN where invalid.
+        valid: (S, R) true where the file gives the segment's pose (its
+            reliability is not negative); computed from ``rotation``.
+
+    """
+
+    sampling: SubSampling
+    labels: tuple[str, ...]
+    rotation: FloatArray
+    translation: FloatArray
+    valid: BoolArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'valid', np.isfinite(self.rotation).all(axis=(2, 3)))
+
+
+@dataclass(frozen=True, slots=True)
+class Events:
+    """Events of a capture (foot strikes, foot offs, ...), in time order.
+
+    Attributes:
+        times: (E,) time of each event on the capture timeline, s.
+        labels: what happened ("Foot Strike", "RHS", ...), length E.
+        contexts: where ("Left", "Right", "General", ...), "" when the file
+            gives none, length E.
+        descriptions: free text about each event, "" when none, length E.
+        subjects: the subject of each event, "" when none, length E.
+
+    """
+
+    times: FloatArray
+    labels: tuple[str, ...]
+    contexts: tuple[str, ...]
+    descriptions: tuple[str, ...]
+    subjects: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class Capture:
     """A whole capture: markers at the point rate, plates and analogs sub-sampled.
 
@@ -139,6 +186,8 @@ class Capture:
         markers: marker trajectories.
         force_plates: force plates, or None when the capture has none.
         analogs: analog channels, or None when the capture has none.
+        rotations: segment poses, or None when the capture has none.
+        events: events, or None when the capture has none.
 
     """
 
@@ -149,6 +198,8 @@ class Capture:
     markers: Markers
     force_plates: ForcePlates | None
     analogs: Analogs | None
+    rotations: Rotations | None = None
+    events: Events | None = None
 
     @property
     def n_frames(self) -> int:

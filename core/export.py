@@ -7,7 +7,10 @@
 - ``kinestream_msgs/MuscleForces`` to .sto: one column per muscle (N), then
   one per actuator, as OpenSim's static optimisation force files;
 - any topic to .csv: ``time`` (the header stamp, else the log time, s) and
-  every numeric field, arrays flattened as ``field[i]``.
+  every numeric field, arrays flattened as ``field[i]``; a service-event
+  topic that rosbag2 recorded (``package/srv/Name_Event``) gives its
+  ``info`` fields, then ``request[0]`` and ``response[0]`` (NaN on the
+  events that carry the other one).
 
 Messages are decoded with the bag's own schemas; files are created, never
 overwritten.

@@ -2,8 +2,9 @@
 
 Captures: frames, rate, duration, markers and their gaps (runs of frames a
 marker is missing), force plates, analog channels. Tables: columns, rate,
-duration, non-finite values. Bags: per topic its type, messages, rate (from
-the log times), span and gaps (intervals longer than twice the median).
+duration, non-finite values. Bags (a bag directory, or a single .mcap file):
+per topic its type, messages, rate (from the log times), span and gaps
+(intervals longer than twice the median).
 """
 
 from __future__ import annotations
@@ -142,7 +143,7 @@ def bag_details(bag: Path) -> str:
 
 
 def describe(path: Path | str) -> str:
-    """The summary of a capture (.c3d, .trc), a table (.mot, .sto) or a bag (a directory).
+    """The summary of a capture (.c3d, .trc), a table (.mot, .sto) or a bag (a directory, .mcap).
 
     Raises:
         CaptureError: an unknown kind of file, or a reader's error naming the file.
@@ -150,12 +151,12 @@ def describe(path: Path | str) -> str:
 
     """
     path = Path(path)
-    if path.is_dir():
-        return bag_details(path)
     suffix = path.suffix.lower()
+    if path.is_dir() or suffix == '.mcap':
+        return bag_details(path)
     if suffix in {'.c3d', '.trc'}:
         return capture_info(read_capture(path))
     if suffix in {'.mot', '.sto'}:
         return table_info(path)
-    msg = f'{path}: not a capture (.c3d, .trc), a table (.mot, .sto) or a bag directory'
+    msg = f'{path}: not a capture (.c3d, .trc), a table (.mot, .sto) or a bag (a directory, .mcap)'
     raise CaptureError(msg)

@@ -1,4 +1,4 @@
-"""The messages of one point frame of a capture as CDR bytes: markers, plates, analogs, 3-D view.
+"""A capture's messages as CDR bytes: the frames' markers, plates, analogs, poses, 3-D view; events.
 
 Built as rosbags messages and serialized by :mod:`kinestream.core.cdr`, so a
 replay publishes them as serialized bytes; subscribers receive ordinary
@@ -22,16 +22,22 @@ if TYPE_CHECKING:
     from kinestream.core.capture import Capture
 
     FloatArray = npt.NDArray[np.float64]
+    IntArray = npt.NDArray[np.int64]
 
 MARKER_FRAME = 'kinestream_msgs/msg/MarkerFrame'
 FORCE_PLATE_FRAME = 'kinestream_msgs/msg/ForcePlateFrame'
 ANALOG_FRAME = 'kinestream_msgs/msg/AnalogFrame'
+ROTATION_FRAME = 'kinestream_msgs/msg/RotationFrame'
+CAPTURE_EVENT = 'kinestream_msgs/msg/CaptureEvent'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 MARKER_DIAMETER = 0.014  # m
 MARKER_COLOR = (0.1, 0.6, 1.0, 1.0)  # RGBA
 SKELETON_COLOR = (0.95, 0.55, 0.1, 1.0)  # RGBA
 SEGMENT_WIDTH = 0.012  # m
 JOINT_DIAMETER = 0.03  # m
+#: An event this fraction of a frame period before a frame is taken as at it: files store
+#: event times as 32-bit floats, a little off the frames they mark.
+EVENT_TOLERANCE = 1e-3
 
 
 def _t(name: str) -> Any:  # noqa: ANN401 - a rosbags message class
@@ -123,6 +129,60 @@ def analog_frame(capture: Capture, index: int, frame_id: str) -> bytes:
             values=_flat(analogs.values[window]),
         ),
         ANALOG_FRAME,
+    )
+
+
+def rotation_frame(capture: Capture, index: int, frame_id: str) -> bytes:
+    """kinestream_msgs/RotationFrame of point frame ``index``: every segment, every sub-sample."""
+    rotations = capture.rotations
+    if rotations is None:
+        msg = f'{capture.source}: the capture has no segment poses (ROTATION group)'
+        raise ValueError(msg)
+    window = rotations.sampling.frame(index)
+    return serialize(
+        _t(ROTATION_FRAME)(
+            header=_header(float(rotations.sampling.times[window.start]), frame_id),
+            frame_index=index,
+            sample_rate=rotations.sampling.rate,
+            samples=window.stop - window.start,
+            labels=list(rotations.labels),
+            rotations=_flat(rotations.rotation[window]),
+            translations=_flat(rotations.translation[window]),
+            valid=np.ascontiguousarray(rotations.valid[window]).reshape(-1),
+        ),
+        ROTATION_FRAME,
+    )
+
+
+def event_frames(capture: Capture) -> IntArray:
+    """(E,) the point frame each event is published with: the first at its time or after it.
+
+    Events before the first frame go with the first, those after the last
+    frame with the last, so that a whole replay publishes every event.
+    """
+    events = capture.events
+    if events is None:
+        return np.zeros(0, dtype=np.int64)
+    early = EVENT_TOLERANCE / capture.point_rate
+    frames = np.searchsorted(capture.frame_times, events.times - early, side='left')
+    return np.clip(frames, 0, capture.n_frames - 1).astype(np.int64)
+
+
+def capture_event(capture: Capture, index: int, frame_id: str) -> bytes:
+    """kinestream_msgs/CaptureEvent of event ``index``, stamped with its time."""
+    events = capture.events
+    if events is None:
+        msg = f'{capture.source}: the capture has no events'
+        raise ValueError(msg)
+    return serialize(
+        _t(CAPTURE_EVENT)(
+            header=_header(float(events.times[index]), frame_id),
+            label=events.labels[index],
+            context=events.contexts[index],
+            description=events.descriptions[index],
+            subject=events.subjects[index],
+        ),
+        CAPTURE_EVENT,
     )
 
 

@@ -135,6 +135,54 @@ def read_table(path: Path | str) -> Table:
     return Table(source=path, header=header, columns=columns, data=data)
 
 
+def _trc_data(path: Path, lines: list[str], names: list[str]) -> FloatArray:
+    """(F, 2 + 3 M) Frame#, Time and each marker's x, y, z of the data rows; empty cells NaN.
+
+    A row holds 2 + 3 M cells, M the markers line 4 names; an occluded marker's
+    three are empty, their tabs present. Past them, only empty cells (a trailing
+    tab). A row with fewer cells, more values, or a marker with some of its
+    coordinates empty and others not has lost or gained a column: read on, every
+    marker after it would be read shifted by an axis, so it is refused.
+
+    Raises:
+        CaptureError: such a row, or a cell that is not a number (file and line named).
+
+    """
+    width = 2 + 3 * len(names)
+    expected = (
+        f'expected {width} cells: Frame#, Time and x, y, z of each of the {len(names)} markers '
+        "of line 4, an occluded marker's empty"
+    )
+    data = []
+    for number, line in enumerate(lines[TRC_HEADER_LINES:], start=TRC_HEADER_LINES + 1):
+        if not line.strip():
+            continue
+        cells = [c.strip() for c in (line.split('\t') if '\t' in line else line.split())]
+        given = len(cells)
+        while given > width and not cells[given - 1]:
+            given -= 1  # empty cells past the markers: a trailing tab
+        if given != width:
+            msg = (
+                f'{path}:{number}: {given} cells, a column '
+                f'{"missing" if given < width else "too many"} ({expected})'
+            )
+            raise CaptureError(msg)
+        for m, name in enumerate(names):
+            empty = cells[2 + 3 * m : 5 + 3 * m].count('')
+            if 0 < empty < len(AXES):
+                msg = (
+                    f'{path}:{number}: marker {name} has {len(AXES) - empty} of its x, y, z: '
+                    f'a column missing or too many before it ({expected})'
+                )
+                raise CaptureError(msg)
+        try:
+            data.append([float(c) if c else np.nan for c in cells[:width]])
+        except ValueError as err:
+            msg = f'{path}:{number}: not a number in row: {err}'
+            raise CaptureError(msg) from err
+    return np.array(data, dtype=np.float64).reshape(len(data), width)
+
+
 def read_trc(path: Path | str) -> tuple[FloatArray, float, Markers]:
     """Read an OpenSim .trc marker file.
 
@@ -143,7 +191,9 @@ def read_trc(path: Path | str) -> tuple[FloatArray, float, Markers]:
         are occluded markers (NaN).
 
     Raises:
-        CaptureError: missing file, malformed header or unknown Units.
+        CaptureError: missing file, malformed header, unknown Units, marker
+            names that are not NumMarkers, or a data row that lost or gained a
+            column (the file and line named).
 
     """
     path = Path(path)
@@ -165,9 +215,12 @@ def read_trc(path: Path | str) -> tuple[FloatArray, float, Markers]:
         msg = f'{path}:3: Units is {unit!r}, not a length unit'
         raise CaptureError(msg)
     names = [c.strip() for c in lines[3].split('\t')[2:] if c.strip()]
-    rows = [line for line in lines[TRC_HEADER_LINES:] if line.strip()]
-    data = _numbers(path, rows, TRC_HEADER_LINES, 2 + 3 * len(names))
-    positions = data[:, 2:].reshape(len(rows), len(names), 3) * scale
+    declared = info.get('NumMarkers', '')
+    if declared.isdigit() and int(declared) != len(names):
+        msg = f'{path}:4: {len(names)} marker names, but NumMarkers on line 3 is {declared}'
+        raise CaptureError(msg)
+    data = _trc_data(path, lines, names)
+    positions = data[:, 2:].reshape(len(data), len(names), 3) * scale
     invalid = ~np.isfinite(positions).all(axis=2)
     positions[invalid] = np.nan
     markers = Markers(

@@ -2,9 +2,30 @@
 
 from __future__ import annotations
 
-_LENGTH = {'m': 1.0, 'dm': 1e-1, 'cm': 1e-2, 'mm': 1e-3, 'in': 0.0254, 'ft': 0.3048}
-_FORCE = {'N': 1.0, 'NT': 1.0, 'Nt': 1.0, 'nt': 1.0, 'kN': 1e3, 'lbf': 4.4482216152605}
-_VOLTAGE = {'V': 1.0, 'mV': 1e-3, 'uV': 1e-6, 'µV': 1e-6}
+_LENGTH = {
+    'm': 1.0,
+    'dm': 1e-1,
+    'cm': 1e-2,
+    'mm': 1e-3,
+    'in': 0.0254,
+    'ft': 0.3048,
+    # spelled out, and 'mete': "meters" cut to the four characters a C3D string may hold
+    'mete': 1.0,
+    'meter': 1.0,
+    'meters': 1.0,
+    'metre': 1.0,
+    'metres': 1.0,
+}
+_FORCE = {
+    'N': 1.0,
+    'NT': 1.0,
+    'Nt': 1.0,
+    'nt': 1.0,
+    'kN': 1e3,
+    'lbf': 4.4482216152605,
+    'Newtons': 1.0,
+}
+_VOLTAGE = {'V': 1.0, 'mV': 1e-3, 'uV': 1e-6, 'µV': 1e-6, 'Volts': 1.0}
 _SEPARATORS = ('.', '*', '·', ' ', '-')
 
 

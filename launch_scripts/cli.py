@@ -21,15 +21,16 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import yaml
 
 from kinestream.core.errors import KinestreamError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Iterator, Sequence
 
 CLOSE_TIMEOUT = 30.0  # s a recorder interrupted may take to close its bag
 # the graphs: the launch scripts, whose options each subcommand takes as they are
@@ -41,11 +42,30 @@ SCRIPTS = {
 }
 
 
+SCALARS = (bool, int, float, str)  # what a parameter (or each item of a list) may be
+
+
+@dataclass(frozen=True, slots=True)
+class Entry:
+    """An entry of a parameter file and the command-line options it stands for."""
+
+    path: str
+    key: str
+    options: tuple[str, ...]  # the flag, then its values
+
+    @property
+    def flag(self) -> str:
+        """``--name`` of the option."""
+        return self.options[0]
+
+
 def parameters_file(path: str) -> dict[str, Any]:
     """The parameters of a ROS 2 parameter YAML file, merged over its nodes.
 
     Raises:
-        KinestreamError: unreadable YAML, or not a mapping of parameters.
+        KinestreamError: unreadable YAML, not a mapping of parameters, or a
+            value that is neither a number, a string, a boolean nor a list of
+            them (the file and key named).
 
     """
     try:
@@ -66,42 +86,107 @@ def parameters_file(path: str) -> dict[str, Any]:
             values |= inner
         else:
             values[key] = value
+    for key, value in values.items():
+        items = value if isinstance(value, list) else [value]
+        if value is not None and not all(isinstance(item, SCALARS) for item in items):
+            msg = (
+                f'{path}: {key}: {value!r} is not a parameter value (a number, a string, '
+                'true or false, or a list of them)'
+            )
+            raise KinestreamError(msg)
     return values
 
 
-def as_options(values: dict[str, Any]) -> list[str]:
-    """Command-line options from parameters: ``--name value`` (lists: several values)."""
-    options: list[str] = []
-    for name, value in values.items():
-        flag = '--' + str(name).replace('_', '-')
-        if value is True:
-            options.append(flag)
-        elif value is False or value is None:
-            continue
-        elif isinstance(value, list):
-            options += [flag, *(str(v) for v in value)]
-        else:
-            options += [flag, str(value)]
-    return options
+def as_options(name: object, value: object) -> tuple[str, ...]:
+    """The command-line options of one parameter: ``--name value`` (lists: several values).
+
+    True is the bare flag; false and null give nothing.
+    """
+    flag = '--' + str(name).replace('_', '-')
+    if value is True:
+        return (flag,)
+    if value is False or value is None:
+        return ()
+    if isinstance(value, list):
+        return (flag, *(str(v) for v in value))
+    return (flag, str(value))
 
 
-def expand_parameters(argv: Sequence[str]) -> list[str]:
-    """``argv`` with each ``--params FILE`` replaced by the options it stands for, first."""
+def expand_parameters(argv: Sequence[str]) -> tuple[list[str], list[Entry]]:
+    """``argv`` with each ``--params FILE`` replaced by the options it stands for, first.
+
+    An entry whose option the command line gives too is left out: the command
+    line wins. Returns the command line and the entries it holds.
+    """
     argv = list(argv)
-    expanded: list[str] = []
+    entries: list[Entry] = []
     rest: list[str] = []
     k = 0
     while k < len(argv):
         if argv[k] == '--params' and k + 1 < len(argv):
-            expanded += as_options(parameters_file(argv[k + 1]))
-            k += 2
+            path, k = argv[k + 1], k + 2
         elif argv[k].startswith('--params='):
-            expanded += as_options(parameters_file(argv[k].partition('=')[2]))
-            k += 1
+            path, k = argv[k].partition('=')[2], k + 1
         else:
             rest.append(argv[k])
             k += 1
-    return expanded + rest
+            continue
+        entries += [
+            Entry(path=path, key=str(key), options=options)
+            for key, value in parameters_file(path).items()
+            if (options := as_options(key, value))
+        ]
+    given = {token.partition('=')[0] for token in rest if token.startswith('--')}
+    entries = [entry for entry in entries if entry.flag not in given]
+    return [option for entry in entries for option in entry.options] + rest, entries
+
+
+def file_error(message: str, entries: Sequence[Entry], command: str) -> str | None:
+    """An option parser's error ``message`` about an option of ``entries``, naming its file and key.
+
+    None when the options at fault are not a file's (the command line's, or a
+    script's own check).
+    """
+    if message.startswith('argument '):
+        names, _, reason = message.removeprefix('argument ').partition(': ')
+        flags = set(names.split('/'))
+        entry = next((e for e in entries if e.flag in flags), None)
+        return None if entry is None else f'{entry.path}: {entry.key}: {reason}'
+    if message.startswith('unrecognized arguments: '):
+        tokens = message.removeprefix('unrecognized arguments: ').split(' ')
+        for entry in entries:
+            if entry.flag in tokens:
+                return f'{entry.path}: {entry.key}: not an option of kinestream {command}'
+            extra = [t for t in entry.options[1:] if t in tokens]
+            if extra:
+                return (
+                    f'{entry.path}: {entry.key}: {", ".join(extra)}: a value too many for '
+                    f'{entry.flag} (most options take one, a flag true or false)'
+                )
+    return None
+
+
+@contextlib.contextmanager
+def errors_naming_files(entries: Sequence[Entry], command: str) -> Iterator[None]:
+    """Meanwhile, an option error about a parameter file's entry is a KinestreamError naming it.
+
+    Every subcommand parses its options with argparse, whose errors say the
+    option (``--duration``) but not where it came from: its parsers' ``error``
+    is diverted, only for the options of ``entries``, for the while.
+    """
+    original = argparse.ArgumentParser.error
+
+    def error(self: argparse.ArgumentParser, message: str) -> NoReturn:
+        named = file_error(message, entries, command)
+        if named is None:
+            original(self, message)
+        raise KinestreamError(named)
+
+    argparse.ArgumentParser.error = error  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        argparse.ArgumentParser.error = original  # type: ignore[method-assign]
 
 
 def run_script(module: str, argv: list[str]) -> int:
@@ -288,13 +373,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv and argv[0] in {'-h', '--help'} else 2
     command, rest = argv[0], argv[1:]
     try:
-        rest = expand_parameters(rest)
-        if command in SCRIPTS:
-            module = SCRIPTS[command][0]
-            return run_script(module, rest)
-        if command == 'report':
-            return run_script('report', rest)
-        return TOOLS[command][0](rest)
+        rest, entries = expand_parameters(rest)
+        with errors_naming_files(entries, command):
+            if command in SCRIPTS:
+                return run_script(SCRIPTS[command][0], rest)
+            if command == 'report':
+                return run_script('report', rest)
+            return TOOLS[command][0](rest)
     except KinestreamError as err:
         print(f'kinestream {command}: {err}', file=sys.stderr)
         return 1

@@ -25,6 +25,11 @@ With --c3d and --model BiomechanicalModel.mat: CusToM's own model, calibrated
 by CusToM already (:mod:`kinestream.core.model.custom_mat`), the same way.
 With --compare, prints the largest difference of the recorded torques to an
 OpenSim inverse-dynamics output (.sto), per coordinate, on the frames they share.
+With --loop instead of --record, the replay starts again after its last frame,
+and the graph runs until Ctrl-C for the live views (--foxglove, --dashboard):
+each pass is solved as the first (the nodes start a new pass when the stamps go
+back), and nothing is recorded (--compare, --custom-results and --report need
+--record).
 With --muscles, a muscle-force node recruits the muscles of every frame
 (static optimisation; OpenSim muscle physiology for .osim models, CusToM's plain
 maximal forces for its models) and /muscles/forces is recorded too. With
@@ -38,9 +43,12 @@ envelopes beside the predicted activations, to a PNG (muscle_report.py).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -75,6 +83,9 @@ from kinestream.launch.processes import (
     parse_stream_arguments,
     run_stream_graph,
 )
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
 
 DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1].parent / 'shared' / 'data'))
 TORQUES = '/dynamics/joint_torques'
@@ -170,12 +181,34 @@ def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) 
 
 
 def calibration_path(args: argparse.Namespace) -> Path:
-    """Where the calibration of a --c3d run is saved: beside the bag."""
+    """Where the calibration of a recorded --c3d run is saved: beside the bag."""
     return Path(f'{args.record.rstrip("/")}.calibration.json')
 
 
-def calibrate(args: argparse.Namespace) -> Path:
-    """Calibrate CusToM's legs on the C3D capture; the calibration file (beside the bag)."""
+@contextlib.contextmanager
+def node_model(args: argparse.Namespace) -> Iterator[dict[str, object]]:
+    """The model parameters of the nodes, CusToM's legs calibrated on the capture first.
+
+    The calibration is saved beside the bag; a loop's, which records nothing, in a
+    temporary folder for as long as the graph runs.
+    """
+    model: dict[str, object] = {'model': args.model}
+    if not (args.c3d and args.model == CUSTOM):
+        yield model
+        return
+    model |= {'custom_tables': args.tables, 'height': args.height, 'mass': args.mass}
+    with contextlib.ExitStack() as stack:
+        path = (
+            calibration_path(args)
+            if args.record
+            else Path(stack.enter_context(tempfile.TemporaryDirectory())) / 'calibration.json'
+        )
+        calibrate(args, path)
+        yield model | {'calibration': str(path)}
+
+
+def calibrate(args: argparse.Namespace, path: Path) -> None:
+    """Calibrate CusToM's legs on the C3D capture into the calibration file ``path``."""
     capture = read_c3d(args.c3d)
 
     def build(scales: dict[str, float]) -> InverseKinematics:
@@ -201,7 +234,6 @@ def calibrate(args: argparse.Namespace) -> Path:
         for m in custom_leg_model(args.tables, height=args.height, mass=args.mass).markers
     }
     locations = dict(zip(calibrated.used, result.markers.locations, strict=True))
-    path = calibration_path(args)
     save_calibration(
         path,
         height=args.height,
@@ -209,13 +241,12 @@ def calibrate(args: argparse.Namespace) -> Path:
         scales=result.scales,
         markers={name: (bodies[name], location) for name, location in locations.items()},
     )
-    return path
 
 
 def check_capture_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """The options of a --c3d run, checked (a bad plate body fails before any calibration)."""
     legs = args.model == CUSTOM  # CusToM's legs from the tables: calibrated on the capture first
-    if legs and calibration_path(args).exists():
+    if legs and args.record and calibration_path(args).exists():
         parser.error(f'{calibration_path(args)}: exists (a calibration is never overwritten)')
     if not args.plates:
         parser.error('--c3d needs --plates')
@@ -299,8 +330,13 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     )
     add_stream_arguments(parser, rate_help='1 real time, 0 as fast as the graph takes it')
     args = parse_stream_arguments(parser, argv)
-    if not args.record:
-        parser.error('--record DIR is required: the pipeline ends when its recording is complete')
+    if not args.record and not args.loop:
+        parser.error(
+            '--record DIR (or --loop) is required: the pipeline ends when its recording is complete'
+        )
+    for option in ('compare', 'custom_results', 'report', 'summary'):
+        if getattr(args, option) and not args.record:
+            parser.error(f'--{option.replace("_", "-")} needs --record (a loop records nothing)')
     if args.report and not args.muscles:
         parser.error('--report needs --muscles')
     if args.report and Path(args.report).exists():
@@ -346,10 +382,12 @@ def prepare_music(args: argparse.Namespace, model: dict[str, object]) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the pipeline; the exit code of the first node that failed, else 0."""
     args = parse(argv)
-    model: dict[str, object] = {'model': args.model}
-    if args.c3d and args.model == CUSTOM:
-        model |= {'custom_tables': args.tables, 'height': args.height, 'mass': args.mass}
-        model['calibration'] = str(calibrate(args))
+    with node_model(args) as model:
+        return run(args, model)
+
+
+def run(args: argparse.Namespace, model: dict[str, object]) -> int:
+    """Run the graph of ``args`` on the nodes' ``model``; its exit code."""
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
         'inverse_dynamics': {**model, **assignment},

@@ -21,13 +21,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Self
 
 from kinestream.core.bag.summary import bag_summary
+from kinestream.nodes.network import DISCOVERY_RANGES, network_environment
 
 if TYPE_CHECKING:
     from argparse import ArgumentParser, Namespace
     from collections.abc import Mapping
     from types import TracebackType
 
-DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'OFF', 'SYSTEM_DEFAULT')
 RECORDER = 'recorder'
 
 
@@ -82,16 +82,16 @@ def node_command(module: str, parameters: Mapping[str, object]) -> list[str]:
 
 
 def graph_environment(discovery_range: str | None = None) -> dict[str, str]:
-    """The environment of the nodes: this host only unless asked otherwise."""
-    env = dict(os.environ)
-    if discovery_range is not None:
-        if discovery_range not in DISCOVERY_RANGES:
-            known = ', '.join(DISCOVERY_RANGES)
-            msg = f'discovery range {discovery_range!r}: expected one of {known}'
-            raise ValueError(msg)
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
-    else:
-        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    """The environment of the nodes: this host only unless asked otherwise.
+
+    ``discovery_range`` (else ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST)
+    decides whether the nodes get the loopback-only Fast DDS profile; an open
+    graph (SUBNET, SYSTEM_DEFAULT, a Fast DDS profile of the user's) is
+    warned about on stderr (:func:`kinestream.nodes.network.network_environment`).
+    """
+    env, warning = network_environment(os.environ, discovery_range=discovery_range)
+    if warning is not None:
+        print(f'{Path(sys.argv[0]).name}: warning: {warning}', file=sys.stderr)
     return env
 
 
@@ -144,10 +144,16 @@ class NodeProcesses:
         return code or 1
 
     def stop(self, name: str) -> int:
-        """Stop one process: SIGINT, then SIGKILL after a timeout; its exit code."""
+        """Stop one process: SIGTERM, then SIGKILL after a timeout; its exit code.
+
+        A node that runs takes SIGTERM as it takes Ctrl-C (rclpy shuts it down and
+        it closes what it holds); one still starting, whose Python has no handler
+        yet, ends at once and quietly, where SIGINT would raise KeyboardInterrupt
+        in its imports and print a traceback after the error that stopped the graph.
+        """
         process = self.processes[name]
         if process.poll() is None:
-            process.send_signal(signal.SIGINT)
+            process.send_signal(signal.SIGTERM)
             try:
                 process.wait(STOP_TIMEOUT)
             except subprocess.TimeoutExpired:

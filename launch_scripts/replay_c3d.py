@@ -19,7 +19,14 @@ from kinestream.launch.processes import (
     run_stream_graph,
 )
 
-MOCAP_TOPICS = ['/mocap/markers', '/mocap/force_plates', '/mocap/analogs', '/mocap/markers_viz']
+MOCAP_TOPICS = [
+    '/mocap/markers',
+    '/mocap/force_plates',
+    '/mocap/analogs',
+    '/mocap/rotations',
+    '/mocap/events',
+    '/mocap/markers_viz',
+]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,13 +12,17 @@ beyond the envelope (on some side, a sample counted once, then each side's),
 and the offline report of the ride computed again from the recorded joint
 states (time beyond the envelope and above each level, fun seconds, felt jerk).
 
-The monitor's watchdog counts wall time (:func:`stale_periods`). At rate 0
+The monitor's watchdog counts wall time (:func:`stale_after`). At rate 0
 the replay goes as fast as its subscribers acknowledge its messages, and
 every 2000 messages of a topic it waits for their acknowledgements
 (``kinestream.nodes.streamer``), which come with the DDS writer's heartbeat
 (every 3 s, Fast DDS's default): the stream then falls silent for up to a
 heartbeat period (1.0 to 2.7 s measured on a 180 s ride at 100 Hz), and the
 watchdog allows :data:`RATE_0_SILENCE` s there.
+
+If a node fails (the replay crashing), the graph is torn down, the monitor
+before the recorder: the monitor's last verdict, a stale ERROR (the stream
+is no longer judged), is then in the recording.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.ride.monitor import SIDES
+from kinestream.core.ride.monitor import SIDES, STALE_AFTER
 from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.profiles import sampled_jets, times
 from kinestream.core.ride.recording import read_ride
@@ -46,20 +50,22 @@ from kinestream.launch.processes import (
 
 RIDE_TOPICS = ['/ride/joint_states', '/ride/seat_accel', '/ride/seat_pose']
 DERIVED = ['/ride/safety', '/diagnostics']
-STALE_SAMPLES = 3.0  # the watchdog's limit in real time: three samples' wall time
+STALE_SAMPLES = 3.0  # below real time: the limit is at least three samples' wall time
 RATE_0_SILENCE = 10.0  # s: the watchdog's limit at rate 0, over a heartbeat period
 
 
-def stale_periods(rate: float, period: float) -> float:
-    """The monitor's watchdog limit for a replay at ``rate``: sample periods of wall time.
+def stale_after(rate: float, period: float) -> float:
+    """The monitor's watchdog limit for a replay at ``rate``, s of wall time without a sample.
 
-    At a rate r > 0 samples come every period / r s of wall time, and the
-    limit is three of those (three periods at rate 1 and faster); at rate 0,
-    :data:`RATE_0_SILENCE` s (module docstring).
+    At a rate r > 0 samples come every period / r s of wall time: the limit
+    is the monitor's default (:data:`kinestream.core.ride.monitor.STALE_AFTER`,
+    well above the jitter of a real-time stream), or three of those intervals
+    when that is longer (a slow replay); at rate 0, :data:`RATE_0_SILENCE`
+    (module docstring).
     """
     if rate > 0:
-        return STALE_SAMPLES / min(rate, 1.0)
-    return RATE_0_SILENCE / period
+        return max(STALE_AFTER, STALE_SAMPLES * period / rate)
+    return RATE_0_SILENCE
 
 
 def default_ride() -> str:
@@ -146,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             'ride_safety': {
                 'period': args.period,
                 'envelope': args.envelope,
-                'stale_periods': stale_periods(args.rate, args.period),
+                'stale_after': stale_after(args.rate, args.period),
             }
         },
         # the monitor (and the recorder) on every topic before the first sample

@@ -62,6 +62,7 @@ QOS = QoSProfile(
 )
 RESTART = 1.0  # s: stamps going back by more than this start a new run
 CLIENT_QUEUE = 100  # pushes a browser may fall behind before it is let go
+CLIENT_TIMEOUT = 10.0  # s a browser's socket may take no data before it is let go
 
 
 class Stream:
@@ -125,6 +126,7 @@ class DashboardNode(Node):
         }
         self.state: dict[str, Any] = {'level': None, 'message': 'no verdict yet', 'samples': 0}
         self._browsers: list[queue.Queue[str | None]] = []
+        self.connections_ended = 0  # browsers' connections that ended (served or let go)
         self.create_subscription(RideSafety, '/ride/safety', self._on_safety, QOS)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QOS)
         self.create_subscription(
@@ -230,6 +232,11 @@ class DashboardNode(Node):
         with self._lock:
             return dict(self.state)
 
+    def connection_ended(self) -> None:
+        """Count a browser's connection that ended, in order or not."""
+        with self._lock:
+            self.connections_ended += 1
+
     def unsubscribe(self, client: queue.Queue[str | None]) -> None:
         """Forget a browser that went away."""
         with self._lock:
@@ -255,12 +262,30 @@ class DashboardNode(Node):
 
 
 class _Handler(BaseHTTPRequestHandler):
-    """The dashboard's HTTP requests: its files, the event stream and the state."""
+    """The dashboard's HTTP requests: its files, the event stream and the state.
+
+    A browser that goes away (a closed tab, a reset connection) or stops taking
+    what is sent for :data:`CLIENT_TIMEOUT` s is let go with a debug line, never
+    a traceback; a connection that ends in order (its requests answered, or
+    closed before it asked anything) says so in a debug line too.
+    """
 
     node: DashboardNode
+    timeout = CLIENT_TIMEOUT  # s a socket may block reading the request or sending
 
     def log_message(self, *_: object) -> None:  # quiet: the node logs what matters
         return
+
+    def handle(self) -> None:  # socketserver calls it for each connection
+        host, port = self.client_address[:2]
+        try:
+            super().handle()
+        except (ConnectionError, TimeoutError) as err:
+            self.node.get_logger().debug(f'client {host}:{port} let go: {err!r}')
+        else:
+            self.node.get_logger().debug(f'client {host}:{port} done')
+        finally:
+            self.node.connection_ended()
 
     def do_GET(self) -> None:  # http.server calls it for a GET
         path = self.path.split('?')[0]
@@ -300,8 +325,6 @@ class _Handler(BaseHTTPRequestHandler):
                     break  # let go (too slow) or the node is closing
                 self.wfile.write(events.encode())
                 self.wfile.flush()
-        except (BrokenPipeError, ConnectionResetError):
-            pass
         finally:
             self.node.unsubscribe(client)
 

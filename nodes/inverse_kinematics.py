@@ -22,7 +22,8 @@ and coordinate tasks; :mod:`kinestream.core.model.ik_setup`), ``weights``
 ``window``, ``frame_id`` (default ``ground``), ``wait_for_subscribers``,
 ``wait_nodes`` and ``wait_timeout`` (hold the outputs until the graph downstream
 has subscribed: :mod:`kinestream.nodes.gate`). Frames published not valid are
-counted and logged.
+counted and logged. Marker stamps that go back (a replay that loops or seeks
+back) start the inverse kinematics afresh, logged: no window spans the jump.
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ class InverseKinematicsNode(Node):
         self.ik: InverseKinematics | None = None
         self._labels: tuple[str, ...] = ()
         self._stream: StreamingInverseKinematics | None = None
+        self._last_stamp = -np.inf  # the newest marker frame's stamp, s
         self.frames = 0
         self.invalid_frames = 0
         self._states = self.create_publisher(JointState, 'kinematics/joint_states', OUTPUT_QOS)
@@ -123,10 +125,23 @@ class InverseKinematicsNode(Node):
         return self._stream
 
     def _on_markers(self, message: MarkerFrame) -> None:
+        t = stamp_seconds(message.header)
+        if self._stream is not None and t <= self._last_stamp:
+            # a loop or a seek back: a new pass, solved from its first frame as the first was
+            # (no derivative window across the jump)
+            self._stream = StreamingInverseKinematics(
+                self._stream.ik, message.rate, window=self._window
+            )
+            self.get_logger().info(
+                f'mocap/markers: stamps went back from {self._last_stamp:.3f} to {t:.3f} s '
+                '(a loop or a seek back): inverse kinematics started afresh',
+                throttle_duration_sec=5.0,
+            )
+        self._last_stamp = t
         stream = self._prepare(message)
         positions = np.asarray(message.positions, dtype=np.float64).reshape(-1, 3)
         positions[~np.asarray(message.valid, dtype=bool)] = np.nan
-        estimate = stream.push(stamp_seconds(message.header), positions[stream.ik.columns])
+        estimate = stream.push(t, positions[stream.ik.columns])
         if estimate is None:
             return
         names = self.multibody.coordinates

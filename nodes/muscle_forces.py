@@ -2,8 +2,9 @@
 
 Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
 and ``dynamics/joint_torques`` (sensor_msgs/JointState efforts); the two are
-paired by stamp, and each pair is recruited by static optimisation
-(:class:`kinestream.core.recruitment.StaticOptimization`). Publishes
+paired by stamp, in the order they come (a replay that loops or seeks back
+repeats stamps: each pass pairs with its own), and each pair is recruited by
+static optimisation (:class:`kinestream.core.recruitment.StaticOptimization`). Publishes
 ``muscles/forces`` (kinestream_msgs/MuscleForces): forces, activations,
 actuator use, overflow, solver status and solve time, with running counts
 of late frames (a solution slower than the time between frames) and dropped
@@ -28,9 +29,9 @@ holds it already.
 from __future__ import annotations
 
 import sys
-from collections import OrderedDict
+from collections import deque
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from rclpy.node import Node
@@ -56,9 +57,10 @@ OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 METHODS = ('polynomial', 'minmax', 'music')
-PENDING = 100_000  # unpaired frames kept per input at most (memory); see _pair
+PENDING = 100_000  # unpaired frames kept per input at most (memory); see _partner
 KINEMATICS = 'kinematics/joint_kinematics'
 TORQUES = 'dynamics/joint_torques'
+M = TypeVar('M', JointKinematics, JointState)  # a message of either input
 
 
 class MuscleForcesNode(Node):
@@ -85,9 +87,9 @@ class MuscleForcesNode(Node):
             self.recruiter = self._music()
         self.coordinates = multibody.coordinates
         self.actuator_names = self.optimization.actuators.names
-        self._kinematics: OrderedDict[int, JointKinematics] = OrderedDict()
-        self._torques: OrderedDict[int, JointState] = OrderedDict()
-        self._newest = {KINEMATICS: -1, TORQUES: -1}  # the newest stamp seen of each input, ns
+        # each input's messages still without their partner, oldest first, with their stamps (ns)
+        self._kinematics: deque[tuple[int, JointKinematics]] = deque()
+        self._torques: deque[tuple[int, JointState]] = deque()
         self._last_stamp: float | None = None
         self.frames = 0
         self.late_frames = 0
@@ -129,39 +131,55 @@ class MuscleForcesNode(Node):
         return Music(self.optimization, database)
 
     def _on_kinematics(self, message: JointKinematics) -> None:
-        if names_match(self, KINEMATICS, message.name, self.coordinates):
-            stamp = to_ns(stamp_seconds(message.header))
-            self._kinematics[stamp] = message
-            self._newest[KINEMATICS] = max(self._newest[KINEMATICS], stamp)
-            self._pair(stamp)
+        if not names_match(self, KINEMATICS, message.name, self.coordinates):
+            return
+        stamp = to_ns(stamp_seconds(message.header))
+        torques = self._partner(self._torques, stamp)
+        if torques is None:
+            self._kinematics.append((stamp, message))
+            if len(self._kinematics) > PENDING:
+                self._kinematics.popleft()
+            return
+        self._kinematics.clear()  # older, and their torques never came: let go
+        self._solve(message, torques)
 
     def _on_torques(self, message: JointState) -> None:
         if not names_match(self, TORQUES, message.name, self.coordinates):
             self.dropped_frames += 1
             return
         stamp = to_ns(stamp_seconds(message.header))
-        self._torques[stamp] = message
-        self._newest[TORQUES] = max(self._newest[TORQUES], stamp)
-        self._pair(stamp)
+        kinematics = self._partner(self._kinematics, stamp)
+        if kinematics is None:
+            self._torques.append((stamp, message))
+            if len(self._torques) > PENDING:
+                self._drop(1)
+            return
+        self._drop(len(self._torques))  # older, and their kinematics never came
+        self._solve(kinematics, message)
 
-    def _pair(self, stamp: int) -> None:
-        """Solve the frame of ``stamp`` once both its messages are in; drop what cannot pair.
+    def _partner(self, waiting: deque[tuple[int, M]], stamp: int) -> M | None:
+        """The oldest message of ``waiting`` stamped ``stamp``, taken, with those before it.
 
-        Both streams come in stamp order, so a frame of one older than the other's
-        newest will never get its partner: kinematics without torques are let go,
-        torques without kinematics are dropped and counted. A consumer slower than
-        a rate-0 replay only makes frames wait, it loses none of them.
+        Both streams come in the replay's order, so what came before a frame's
+        partner will never get its own: kinematics are let go, torques dropped and
+        counted. A stamp the replay repeats (a loop, a seek back) pairs in order,
+        pass with pass. A consumer slower than a rate-0 replay only makes frames
+        wait, it loses none of them.
         """
-        if stamp in self._kinematics and stamp in self._torques:
-            self._solve(self._kinematics.pop(stamp), self._torques.pop(stamp))
-        while self._kinematics and (
-            len(self._kinematics) > PENDING or next(iter(self._kinematics)) < self._newest[TORQUES]
-        ):
-            self._kinematics.popitem(last=False)
-        while self._torques and (
-            len(self._torques) > PENDING or next(iter(self._torques)) < self._newest[KINEMATICS]
-        ):
-            self._torques.popitem(last=False)
+        match = next((k for k, (s, _) in enumerate(waiting) if s == stamp), None)
+        if match is None:
+            return None
+        if waiting is self._torques:
+            self._drop(match)
+        else:
+            for _ in range(match):
+                waiting.popleft()
+        return waiting.popleft()[1]
+
+    def _drop(self, count: int) -> None:
+        """Drop the ``count`` oldest torques still waiting: their kinematics never came."""
+        for _ in range(count):
+            self._torques.popleft()
             self.dropped_frames += 1
             self.get_logger().warning(
                 f'{TORQUES}: {self.dropped_frames} frames dropped so far '

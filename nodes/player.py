@@ -2,7 +2,7 @@
 
 Parameters
 ----------
-    bag: the bag directory (rosbag2 layout, MCAP).
+    bag: the bag directory (rosbag2 layout, MCAP), or a single .mcap file.
     rate: 1.0 at the pace of the recording's log times, 2.0 twice as fast, 0
         as fast as the subscribers take it without loss.
     topics: topics to play (empty: every recorded topic).
@@ -19,6 +19,7 @@ original publishers offered. Status on ``player/status``; services ``~/pause``,
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from typing import TYPE_CHECKING, Any
 
 from rclpy.parameter import Parameter
@@ -43,8 +44,15 @@ if TYPE_CHECKING:
     from kinestream.core.bag.topics import TopicInfo
 
 
-def playback_qos(topic: TopicInfo, rate: float) -> QoSProfile:
-    """QoS of a played topic: the recorded reliability and durability, the stream's history."""
+def playback_qos(topic: TopicInfo, rate: float, messages: int) -> QoSProfile:
+    """QoS of a played topic: the recorded reliability and durability, the stream's history.
+
+    A transient-local topic (a status) keeps its last message for late
+    subscribers, as its publisher did; at rate 0, where nothing may be lost,
+    it keeps all of its ``messages``, so that a subscriber slower than the
+    player still gets each one (with a history of one, a status published
+    before the last was taken replaces it).
+    """
     qos = data_qos(rate)
     if topic.offered_qos:
         offered = qos_from_dict(topic.offered_qos[0])
@@ -52,7 +60,7 @@ def playback_qos(topic: TopicInfo, rate: float) -> QoSProfile:
         if offered.durability == DurabilityPolicy.TRANSIENT_LOCAL:
             qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
             qos.history = HistoryPolicy.KEEP_LAST
-            qos.depth = 1
+            qos.depth = 1 if rate > 0 else max(1, messages)
     return qos
 
 
@@ -76,13 +84,14 @@ class BagPlayer(StreamingNode):
             msg = f'parameter topics: {", ".join(sorted(unknown))} not recorded in {bag}'
             raise KinestreamError(msg)
         played = [t for t in info.topics if not wanted or t.name in wanted]
+        self._messages = list(read_messages(bag, topics=[t.name for t in played]))
+        counts = Counter(m.topic for m in self._messages)
         self._outputs: dict[str, Publisher[Any]] = {
             t.name: self.create_publisher(
-                message_class(t.type), t.name, playback_qos(t, options.rate)
+                message_class(t.type), t.name, playback_qos(t, options.rate, counts[t.name])
             )
             for t in played
         }
-        self._messages = list(read_messages(bag, topics=list(self._outputs)))
         if not self._messages:
             msg = f'{bag}: no message to play on {", ".join(self._outputs) or "any topic"}'
             raise KinestreamError(msg)

@@ -13,9 +13,11 @@ Parameters
         is lost when the recorder is killed.
     discovery_period: seconds between looks for new topics.
     log_time: ``header`` (default): the message's header stamp, the capture
-        timeline (headerless messages take the last stamp seen, or the first one
-        when they come before any); ``receive``:
-        the wall-clock time of reception, as rosbag2 does.
+        timeline; a message without a header of its own that starts with a
+        sequence of stamped ones (visualization_msgs/MarkerArray) takes its
+        first element's stamp; any other headerless one (or an empty array)
+        takes the last stamp seen, or the first one when it comes before any;
+        ``receive``: the wall-clock time of reception, as rosbag2 does.
     finish_on_status: a kinestream_msgs/ReplayStatus topic; once it reports
         FINISHED and every topic it lists has been recorded as many times as it
         says, the recorder closes the bag and exits (with code 2, the bag closed,
@@ -29,6 +31,9 @@ Parameters
 
 Subscriptions are raw (no deserialisation), reliable when every publisher is,
 KEEP_ALL; the offered QoS and type hash of the publishers go to the metadata.
+The bag is created with the first message: a recorder closed before any
+(its graph failed) leaves nothing, and the same output can be used again.
+Split files never go back in log time (:mod:`kinestream.core.bag.writer`).
 
 """
 
@@ -44,8 +49,8 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from kinestream.core.bag.msgdefs import has_leading_header
-from kinestream.core.bag.topics import TopicInfo, header_stamp_ns
+from kinestream.core.bag.msgdefs import has_leading_header, has_leading_stamped_sequence
+from kinestream.core.bag.topics import TopicInfo, first_element_stamp_ns, header_stamp_ns
 from kinestream.core.bag.writer import BagWriter
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
@@ -162,20 +167,31 @@ class Recorder(Node):
         )
         self.get_logger().info(f'recording {name} ({type_name})')
 
+    def _stamp(self, type_name: str) -> Callable[[bytes], int | None] | None:
+        """How a message of ``type_name`` gives its own stamp, ns; None when it has none."""
+        if self._log_time != 'header':
+            return None
+        if has_leading_header(type_name):
+            return header_stamp_ns
+        if has_leading_stamped_sequence(type_name):
+            return first_element_stamp_ns
+        return None
+
     def _callback(self, topic: str, type_name: str) -> Callable[[bytes], None]:
-        stamped = self._log_time == 'header' and has_leading_header(type_name)
+        own_stamp = self._stamp(type_name)
         by_header = self._log_time == 'header'
 
         def write(data: bytes) -> None:
             with self._lock:
                 if self._writer is None:
                     return
-                if stamped:
-                    self._last_stamp = header_stamp_ns(data)
-                    self._latest[topic] = max(self._latest.get(topic, 0), self._last_stamp)
+                stamp = own_stamp(data) if own_stamp is not None else None
+                if stamp is not None:
+                    self._last_stamp = stamp
+                    self._latest[topic] = max(self._latest.get(topic, 0), stamp)
                     # headerless messages that came before any stamp take the first one
                     for held_topic, held in self._held:
-                        self._writer.write(held_topic, held, log_time=self._last_stamp)
+                        self._writer.write(held_topic, held, log_time=stamp)
                         self.counts[held_topic] += 1
                     self._held.clear()
                 elif by_header and self._last_stamp is None:
@@ -255,6 +271,9 @@ class Recorder(Node):
             writer.write(topic, data, log_time=time.time_ns())
             self.counts[topic] += 1
         path = writer.close()
+        if path is None:
+            self.get_logger().warning(f'{self.output}: no message came; no bag written')
+            return None
         total = sum(self.counts.values())
         self.get_logger().info(f'{path}: {total} messages on {len(self.counts)} topics')
         return path

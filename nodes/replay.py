@@ -14,8 +14,10 @@ the last frame is published and acknowledged).
 
 Topics (see msgs/README.md): ``mocap/markers``, ``mocap/force_plates`` (when
 the capture has plates), ``mocap/analogs`` (when it has analog channels),
-``mocap/markers_viz``, ``mocap/replay_status``. Services: ``~/pause``,
-``~/resume``, ``~/seek``.
+``mocap/rotations`` (when it has segment poses), ``mocap/events`` (when it has
+events: each with the first frame at its time or after it, stamped with its
+own time), ``mocap/markers_viz``, ``mocap/replay_status``. Services:
+``~/pause``, ``~/resume``, ``~/seek``.
 """
 
 from __future__ import annotations
@@ -29,9 +31,12 @@ from kinestream.core.capture_files import read_capture
 from kinestream.core.errors import KinestreamError
 from kinestream.core.mocap_messages import (
     analog_frame,
+    capture_event,
+    event_frames,
     force_plate_frame,
     marker_frame,
     markers_view,
+    rotation_frame,
     view_stride,
 )
 from kinestream.nodes.streamer import (
@@ -41,7 +46,13 @@ from kinestream.nodes.streamer import (
     run_stream_node,
     step_range,
 )
-from kinestream_msgs.msg import AnalogFrame, ForcePlateFrame, MarkerFrame
+from kinestream_msgs.msg import (
+    AnalogFrame,
+    CaptureEvent,
+    ForcePlateFrame,
+    MarkerFrame,
+    RotationFrame,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Iterator, Sequence
@@ -80,12 +91,35 @@ class CaptureReplay(StreamingNode):
             if capture.analogs is not None
             else None
         )
+        self._rotations = (
+            self.create_publisher(RotationFrame, 'mocap/rotations', qos)
+            if capture.rotations is not None
+            else None
+        )
+        self._events = (
+            self.create_publisher(CaptureEvent, 'mocap/events', qos)
+            if capture.events is not None
+            else None
+        )
+        # the events of each frame, in time order
+        self._frame_events: dict[int, list[int]] = {}
+        for event, frame in enumerate(event_frames(capture).tolist()):
+            self._frame_events.setdefault(frame, []).append(event)
         self._stride = view_stride(capture.point_rate, viz_rate)
         self._viz = (
             self.create_publisher(MarkerArray, 'mocap/markers_viz', qos) if self._stride else None
         )
         publishers: Sequence[Publisher[Any]] = [
-            p for p in (self._markers, self._plates, self._analogs, self._viz) if p is not None
+            p
+            for p in (
+                self._markers,
+                self._plates,
+                self._analogs,
+                self._rotations,
+                self._events,
+                self._viz,
+            )
+            if p is not None
         ]
         self._preloaded = self._preload(options.first, options.last, preload)
         self.streamer = Streamer(
@@ -101,7 +135,9 @@ class CaptureReplay(StreamingNode):
             f'{capture.source}: {capture.n_frames} frames at {capture.point_rate:g} Hz, '
             f'{len(capture.markers.labels)} markers, '
             f'{len(capture.force_plates.plates) if capture.force_plates else 0} force plates, '
-            f'{len(capture.analogs.labels) if capture.analogs else 0} analog channels; '
+            f'{len(capture.analogs.labels) if capture.analogs else 0} analog channels, '
+            f'{len(capture.rotations.labels) if capture.rotations else 0} segment poses, '
+            f'{len(capture.events.times) if capture.events else 0} events; '
             f'rate {options.rate:g}; '
             f'{"pre-serialized" if self._preloaded else "serialized while streaming"}'
         )
@@ -133,6 +169,11 @@ class CaptureReplay(StreamingNode):
             yield self._plates, force_plate_frame(capture, index, self._frame_id)
         if self._analogs is not None:
             yield self._analogs, analog_frame(capture, index, self._frame_id)
+        if self._rotations is not None:
+            yield self._rotations, rotation_frame(capture, index, self._frame_id)
+        if self._events is not None:
+            for event in self._frame_events.get(index, ()):
+                yield self._events, capture_event(capture, event, self._frame_id)
         if self._viz is not None and index % self._stride == 0:
             yield self._viz, markers_view(capture, index, self._frame_id)
 

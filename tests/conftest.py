@@ -18,10 +18,17 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
 
 # One ROS domain for this test run, set before any node exists; the graph stays on this host.
-os.environ.setdefault(
-    'ROS_DOMAIN_ID',
-    str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100)),  # noqa: S311
-)
+# The suite runs on pytest-xdist's workers (pyproject.toml): each worker takes a domain of its
+# own, the run's base one plus its number, so that no two workers' graphs meet.
+if 'PYTEST_XDIST_WORKER' in os.environ:
+    WORKER = int(os.environ['PYTEST_XDIST_WORKER'].removeprefix('gw'))
+    BASE = random.Random(os.environ['PYTEST_XDIST_TESTRUNUID']).randrange(100)  # noqa: S311
+    os.environ['ROS_DOMAIN_ID'] = str(1 + (BASE + WORKER) % 100)
+else:
+    os.environ.setdefault(
+        'ROS_DOMAIN_ID',
+        str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 100)),  # noqa: S311
+    )
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 DATA = Path(

@@ -1,28 +1,36 @@
 """Recover a recording whose recorder died: repair its MCAP files, rebuild metadata.yaml.
 
 An MCAP file without its summary and footer (the recorder was killed) is read
-record by record up to its last complete chunk; those records are written to a
-complete file that takes the original name, and the original is kept beside it
-as ``<name>.truncated``. Complete files are left as they are. metadata.yaml is
-then rebuilt from the files themselves, like ``ros2 bag reindex`` does.
+record by record up to its last complete chunk; those records (schemas,
+channels, messages, metadata and attachments) are written to a complete file
+that takes the original name, and the original is kept beside it as
+``<name>.truncated``. Complete files are left as they are, whatever the MCAP
+format let their writer leave out (summary, indexes, statistics). A file
+that is not MCAP is refused, and nothing is written. metadata.yaml is then
+rebuilt from the files themselves, like ``ros2 bag reindex`` does.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import yaml
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from kinestream.core.bag.metadata import METADATA, metadata, write_metadata
+from kinestream.core.bag.storage import (
+    DECOMPRESS_ERRORS,
+    READ_ERRORS,
+    FileContent,
+    file_content,
+    is_truncated,
+    topic_info,
+)
 from kinestream.core.bag.topics import FileStats, TopicInfo
 from kinestream.core.bag.writer import LIBRARY
 from kinestream.core.errors import BagError
@@ -47,57 +55,47 @@ class Recovery:
     messages: dict[str, int]
 
 
-def _topic(channel: Channel, schema: Schema | None) -> TopicInfo:
-    qos = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '') or '[]') or []
-    return TopicInfo(
-        name=channel.topic,
-        type=schema.name if schema is not None else '',
-        offered_qos=tuple(qos),
-        type_hash=channel.metadata.get('topic_type_hash', ''),
-        serialization_format=channel.message_encoding,
-    )
+@dataclass(frozen=True, slots=True)
+class _Records:
+    """The complete records of a truncated MCAP file."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    messages: list[Message] = field(default_factory=list)
+    kept: list[Metadata | Attachment] = field(default_factory=list)
 
 
-def _complete(path: Path) -> tuple[list[TopicInfo], FileStats] | None:
-    """Topics and statistics of a complete MCAP file, None if it has no valid summary."""
-    try:
-        with path.open('rb') as stream:
-            summary = make_reader(stream).get_summary()
-    except (McapError, OSError, ValueError, EOFError):
-        return None
-    if summary is None or summary.statistics is None:
-        return None
-    stats = summary.statistics
-    topics = [_topic(c, summary.schemas.get(c.schema_id)) for c in summary.channels.values()]
-    counts = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
-    return topics, FileStats(
-        path=path.name,
-        start=stats.message_start_time,
-        end=stats.message_end_time,
-        count=stats.message_count,
-        topic_counts=counts,
-    )
-
-
-def _repair(path: Path) -> tuple[list[TopicInfo], FileStats]:
-    """Rewrite a truncated MCAP file from its complete records."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    messages: list[Message] = []
+def _read_complete(path: Path) -> _Records:
+    """Every record of an MCAP file up to the first incomplete one."""
+    records = _Records()
     with path.open('rb') as stream:
         try:
             for record in StreamReader(stream, skip_magic=False).records:
                 if isinstance(record, Schema):
-                    schemas[record.id] = record
+                    records.schemas[record.id] = record
                 elif isinstance(record, Channel):
-                    channels[record.id] = record
+                    records.channels[record.id] = record
                 elif isinstance(record, Message):
-                    messages.append(record)
-        except (McapError, EOFError, ValueError, OSError):
+                    records.messages.append(record)
+                elif isinstance(record, Metadata | Attachment):
+                    records.kept.append(record)
+        except (*READ_ERRORS, *DECOMPRESS_ERRORS):
             pass  # the truncated tail: every record before it was read
+    return records
+
+
+def _repair(path: Path) -> FileContent:
+    """Rewrite a truncated MCAP file from its complete records."""
+    records = _read_complete(path)
+    schemas, channels = records.schemas, records.channels
     repaired = path.with_name(path.name + '.repaired')
     stats = FileStats(path=path.name)
-    with repaired.open('xb') as out:
+    try:
+        out = repaired.open('xb')
+    except FileExistsError as err:
+        msg = f'{repaired}: exists already (from a recovery that was interrupted?); remove it'
+        raise BagError(msg) from err
+    with out:
         writer = Writer(out, compression=CompressionType.ZSTD)
         writer.start(profile='ros2', library=LIBRARY)
         schema_ids = {
@@ -113,16 +111,24 @@ def _repair(path: Path) -> tuple[list[TopicInfo], FileStats]:
             )
             for cid, c in channels.items()
         }
-        for m in sorted(messages, key=lambda m: m.log_time):
+        for m in sorted(records.messages, key=lambda m: m.log_time):
             if m.channel_id in ids:
                 writer.add_message(
                     ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence
                 )
                 stats.add(channels[m.channel_id].topic, m.log_time)
+        for record in records.kept:
+            if isinstance(record, Metadata):
+                writer.add_metadata(record.name, record.metadata)
+            else:
+                writer.add_attachment(
+                    record.create_time, record.log_time, record.name, record.media_type, record.data
+                )
         writer.finish()  # type: ignore[no-untyped-call]
     path.rename(path.with_name(path.name + '.truncated'))
     repaired.rename(path)
-    return [_topic(c, schemas.get(c.schema_id)) for c in channels.values()], stats
+    topics = {c.topic: topic_info(path, c, schemas.get(c.schema_id)) for c in channels.values()}
+    return FileContent(topics=tuple(topics.values()), stats=stats)
 
 
 def _file_index(path: Path) -> tuple[int, str]:
@@ -134,31 +140,36 @@ def _file_index(path: Path) -> tuple[int, str]:
 def recover(bag: Path | str) -> Recovery:
     """Repair the MCAP files of a bag and write its metadata.yaml.
 
+    Every file is checked before any is repaired or metadata.yaml written.
+
     Raises:
-        BagError: the directory has no MCAP file, or has a metadata.yaml already.
+        BagError: the directory has no MCAP file, has a metadata.yaml already,
+            or holds a file that is not MCAP or cannot be read.
 
     """
     path = Path(bag)
     if (path / METADATA).exists():
         msg = f'{path / METADATA}: exists already; move it away to rebuild it'
         raise BagError(msg)
+    if path.is_file():
+        msg = f'{path}: a file; give the bag directory that holds it'
+        raise BagError(msg)
     files = sorted(path.glob('*.mcap'), key=_file_index)
     if not files:
         msg = f'{path}: no .mcap file to recover'
         raise BagError(msg)
+    truncated = [file for file in files if is_truncated(file)]  # refuses a file not MCAP
+    complete = {file: file_content(file) for file in files if file not in truncated}
     topics: dict[str, TopicInfo] = {}
     stats: list[FileStats] = []
-    repaired: list[str] = []
     for file in files:
-        found = _complete(file)
-        if found is None:
-            found = _repair(file)
-            repaired.append(file.name)
-        for topic in found[0]:
+        content = complete[file] if file in complete else _repair(file)
+        for topic in content.topics:
             topics.setdefault(topic.name, topic)
-        stats.append(found[1])
+        stats.append(content.stats)
     write_metadata(path, metadata(list(topics.values()), stats))
-    return Recovery(bag=path, repaired=tuple(repaired), messages={s.path: s.count for s in stats})
+    repaired = tuple(file.name for file in truncated)
+    return Recovery(bag=path, repaired=repaired, messages={s.path: s.count for s in stats})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,10 +21,11 @@ def _size(n_bytes: int) -> str:
 
 
 def bag_summary(bag: Path | str) -> str:
-    """Several lines describing the recording at ``bag`` (from its metadata.yaml)."""
+    """Several lines describing the recording at ``bag`` (from its metadata.yaml, or the file)."""
     info = bag_info(bag)
     path = Path(bag).resolve()
-    size = sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+    files = path.iterdir() if path.is_dir() else [path]
+    size = sum(f.stat().st_size for f in files if f.is_file())
     width = max((len(t.name) for t in info.topics), default=5)
     lines = [
         f'bag:      {path}',

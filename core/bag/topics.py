@@ -65,3 +65,19 @@ def header_stamp_ns(data: bytes | memoryview) -> int:
     little = data[1] & 1
     sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
     return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def first_element_stamp_ns(data: bytes | memoryview) -> int | None:
+    """Stamp, ns, of the first element of a CDR message's leading sequence of stamped messages.
+
+    For a message that starts with a sequence whose elements start with a
+    std_msgs/Header (a visualization_msgs/MarkerArray: its first marker's
+    stamp); None when the sequence is empty.
+    """
+    little = data[1] & 1
+    (count,) = struct.unpack_from('<I' if little else '>I', data, 4)
+    if not count:
+        return None
+    # the element follows its 4-byte count: its header's stamp is 4-aligned there
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 8)
+    return int(sec) * 1_000_000_000 + int(nanosec)

@@ -1,17 +1,34 @@
 """Write a recording in the rosbag2 layout: a directory with MCAP files and metadata.yaml.
 
-Messages are stored as the serialized bytes they were received as. Each MCAP
-file is opened with ``'xb'`` (a recording is never overwritten) and every
-completed chunk is handed to the operating system as soon as it is written:
-after a crash, everything up to the last completed chunk can be recovered
-(:mod:`kinestream.core.bag.recover`).
+Messages are stored as the serialized bytes they were received as. Nothing is
+created before the first message: a recording that gets none leaves nothing
+behind. Each MCAP file is opened with ``'xb'`` (a recording is never
+overwritten) and every completed chunk is handed to the operating system as
+soon as it is written: after a crash, everything up to the last completed
+chunk can be recovered (:mod:`kinestream.core.bag.recover`).
+
+As rosbag2_storage_mcap does, each file holds a Metadata record named
+``rosbag2`` whose ``serialized_metadata`` is the YAML of the recording's
+metadata (metadata.yaml's ``rosbag2_bagfile_information``): one written when
+the file is opened, the recording so far, and one when it is finished; the
+last file's last one is the recording's metadata.yaml.
+
+Split files never go back in log time: messages may come out of log-time
+order (from topics that lag each other), so a file that is full stays open
+for those older than the first log time its successor takes (one past its
+latest), until every topic it holds has reached that time or the next file
+is full in turn; the successor is opened by the first message it takes. A
+message older still, its own file finished (a topic whose times went back,
+as a looping replay's), is logged at the earliest time still open, its own
+time kept as its publish time.
 """
 
 from __future__ import annotations
 
 from importlib.metadata import version
-from typing import IO, TYPE_CHECKING, Self, cast
+from typing import IO, TYPE_CHECKING, Any, Self, cast
 
+import yaml
 from mcap.writer import CompressionType, Writer
 
 from kinestream.core.bag.metadata import metadata, write_metadata
@@ -28,6 +45,9 @@ COMPRESSION = {
     'none': CompressionType.NONE,
 }
 LIBRARY = f'kinestream {version("kinestream")}, mcap {version("mcap")}'
+#: The MCAP Metadata record that rosbag2_storage_mcap writes, and its key.
+ROSBAG2_METADATA = 'rosbag2'
+SERIALIZED_METADATA = 'serialized_metadata'
 
 
 class _FlushedFile:
@@ -55,11 +75,65 @@ class _FlushedFile:
         self._file.close()
 
 
+class _OpenFile:
+    """One MCAP file being written: its writer, statistics, schema and channel ids."""
+
+    def __init__(
+        self, path: Path, name: str, *, chunk_size: int, compression: CompressionType
+    ) -> None:
+        self.stream = _FlushedFile(path / name)
+        self.writer = Writer(
+            cast('IO[bytes]', self.stream), chunk_size=chunk_size, compression=compression
+        )
+        self.writer.start(profile='ros2', library=LIBRARY)
+        self.stats = FileStats(path=name)
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+        #: once its successor is open: the first log time the successor takes
+        self.before: int | None = None
+        #: topics that have reached ``before`` since
+        self.passed: set[str] = set()
+
+    def register(self, topic: TopicInfo) -> None:
+        if topic.type not in self.schemas:
+            self.schemas[topic.type] = self.writer.register_schema(
+                name=topic.type,
+                encoding='ros2msg',
+                data=message_definition(topic.type).encode(),
+            )
+        self.channels[topic.name] = self.writer.register_channel(
+            topic=topic.name,
+            message_encoding=topic.serialization_format,
+            schema_id=self.schemas[topic.type],
+            metadata={'offered_qos_profiles': topic.qos_yaml(), 'topic_type_hash': topic.type_hash},
+        )
+
+    def write(self, topic: str, data: bytes, log_time: int, publish_time: int) -> None:
+        self.writer.add_message(
+            self.channels[topic],
+            log_time=log_time,
+            data=data,
+            publish_time=publish_time,
+            sequence=self.stats.topic_counts.get(topic, 0),
+        )
+        self.stats.add(topic, log_time)
+
+    def add_metadata(self, data: dict[str, Any]) -> None:
+        """The rosbag2 Metadata record: the recording's metadata so far."""
+        info = yaml.safe_dump(data['rosbag2_bagfile_information'], sort_keys=False)
+        self.writer.add_metadata(ROSBAG2_METADATA, {SERIALIZED_METADATA: info})
+
+    def finish(self, data: dict[str, Any]) -> None:
+        self.add_metadata(data)
+        self.writer.finish()  # type: ignore[no-untyped-call]
+        self.stream.close()
+
+
 class BagWriter:
     """Writer of one recording.
 
     Args:
-        path: the bag directory; must not exist.
+        path: the bag directory; must not exist. It is created with the first message.
         compression: chunk compression, ``zstd``, ``lz4`` or ``none``.
         chunk_size: uncompressed bytes after which a chunk is completed.
         max_file_size: start a new MCAP file once one reaches this many bytes (0: never).
@@ -80,11 +154,9 @@ class BagWriter:
         if compression not in COMPRESSION:
             msg = f'compression {compression!r}: expected one of {", ".join(COMPRESSION)}'
             raise BagError(msg)
-        try:
-            path.mkdir(parents=True, exist_ok=False)
-        except FileExistsError as err:
+        if path.exists():
             msg = f'{path}: exists already; a recording is never overwritten'
-            raise BagError(msg) from err
+            raise BagError(msg)
         self.path = path
         self._compression = COMPRESSION[compression]
         self._chunk_size = chunk_size
@@ -92,10 +164,8 @@ class BagWriter:
         self._max_duration = max_file_duration
         self._topics: dict[str, TopicInfo] = {}
         self._files: list[FileStats] = []
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self._stream: _FlushedFile | None = None
-        self._writer: Writer | None = None
+        self._open: list[_OpenFile] = []  # the current file last, its predecessor before it
+        self._floor = 0  # log times below this go to a finished file
         self._closed = False
 
     @property
@@ -115,8 +185,8 @@ class BagWriter:
             raise BagError(msg)
         message_definition(topic.type)
         self._topics[topic.name] = topic
-        if self._writer is not None:
-            self._register(self._writer, topic)
+        for file in self._open:
+            file.register(topic)
 
     def write(
         self, topic: str, data: bytes, *, log_time: int, publish_time: int | None = None
@@ -125,83 +195,90 @@ class BagWriter:
         if topic not in self._topics:
             msg = f'{topic}: topic was not added to {self.path}'
             raise BagError(msg)
-        writer = self._writer_for(log_time)
-        stats = self._files[-1]
-        writer.add_message(
-            self._channels[topic],
-            log_time=log_time,
-            data=data,
-            publish_time=log_time if publish_time is None else publish_time,
-            sequence=stats.topic_counts.get(topic, 0),
-        )
-        stats.add(topic, log_time)
-
-    def flush(self) -> None:
-        """Complete the chunk in progress and hand it to the operating system."""
-        if self._writer is not None:
-            self._writer.flush()  # type: ignore[no-untyped-call]
-
-    def close(self) -> Path:
-        """Finish the last file and write metadata.yaml; returns the bag directory."""
-        if self._closed:
-            return self.path
-        self._finish_file()
-        self._closed = True
-        write_metadata(self.path, metadata(self.topics, self._files))
-        return self.path
-
-    def _writer_for(self, log_time: int) -> Writer:
         if self._closed:
             msg = f'{self.path}: closed'
             raise BagError(msg)
-        if self._writer is not None and self._stream is not None:
-            stats = self._files[-1]
-            full = self._max_size and self._stream.tell() >= self._max_size
-            long = (
-                self._max_duration and stats.count and log_time - stats.start >= self._max_duration
-            )
-            if full or long:
-                self._finish_file()
-        if self._writer is None:
+        publish_time = log_time if publish_time is None else publish_time
+        file = self._file_for(log_time)
+        file.write(topic, data, max(log_time, self._floor), publish_time)
+        self._passed(file, topic)
+
+    def flush(self) -> None:
+        """Complete the chunks in progress and hand them to the operating system."""
+        for file in self._open:
+            file.writer.flush()  # type: ignore[no-untyped-call]
+
+    def close(self) -> Path | None:
+        """Finish the files, write metadata.yaml; the bag directory, None if it got no message."""
+        if self._closed:
+            return self.path if self._files else None
+        self._closed = True
+        if not self._files:
+            return None
+        data = metadata(self.topics, self._files)
+        for file in self._open:
+            file.finish(data)
+        self._open.clear()
+        write_metadata(self.path, data)
+        return self.path
+
+    def _file_for(self, log_time: int) -> _OpenFile:
+        """The open file whose log times take ``log_time``; starts the next one when due."""
+        if not self._open:
             self._start_file()
-        assert self._writer is not None
-        return self._writer
+        last = self._open[-1]
+        if last.before is not None and log_time >= last.before:
+            self._start_file()
+            return self._open[-1]
+        for file in self._open:  # oldest first
+            if file.before is not None and log_time < file.before:
+                return file
+        stats = last.stats
+        full = self._max_size and last.stream.tell() >= self._max_size
+        long = self._max_duration and log_time - stats.start >= self._max_duration
+        if stats.count and (full or long):
+            # the successor takes what is past every message of this file
+            last.before = stats.end + 1
+            if long:
+                last.before = max(last.before, stats.start + self._max_duration)
+            if log_time >= last.before:
+                self._start_file()
+                return self._open[-1]
+        return last
+
+    def _passed(self, file: _OpenFile, topic: str) -> None:
+        """``file`` took ``topic`` past its predecessor's end: finish that one once all have."""
+        index = self._open.index(file)
+        if index:
+            previous = self._open[index - 1]
+            previous.passed.add(topic)
+            if previous.passed >= previous.stats.topic_counts.keys():
+                self._finish(previous)
+
+    def _finish(self, file: _OpenFile) -> None:
+        assert file.before is not None  # only a file with a successor is finished early
+        file.finish(metadata(self.topics, self._files))
+        self._open.remove(file)
+        self._floor = file.before
 
     def _start_file(self) -> None:
+        if len(self._open) > 1:  # at most two open: the oldest is finished first
+            self._finish(self._open[0])
+        if not self._files:
+            try:
+                self.path.mkdir(parents=True, exist_ok=False)
+            except FileExistsError as err:
+                msg = f'{self.path}: exists already; a recording is never overwritten'
+                raise BagError(msg) from err
         name = f'{self.path.name}_{len(self._files)}.mcap'
-        self._stream = _FlushedFile(self.path / name)
-        self._writer = Writer(
-            cast('IO[bytes]', self._stream),
-            chunk_size=self._chunk_size,
-            compression=self._compression,
+        file = _OpenFile(
+            self.path, name, chunk_size=self._chunk_size, compression=self._compression
         )
-        self._writer.start(profile='ros2', library=LIBRARY)
-        self._files.append(FileStats(path=name))
-        self._schemas.clear()
-        self._channels.clear()
         for topic in self._topics.values():
-            self._register(self._writer, topic)
-
-    def _register(self, writer: Writer, topic: TopicInfo) -> None:
-        if topic.type not in self._schemas:
-            self._schemas[topic.type] = writer.register_schema(
-                name=topic.type,
-                encoding='ros2msg',
-                data=message_definition(topic.type).encode(),
-            )
-        self._channels[topic.name] = writer.register_channel(
-            topic=topic.name,
-            message_encoding=topic.serialization_format,
-            schema_id=self._schemas[topic.type],
-            metadata={'offered_qos_profiles': topic.qos_yaml(), 'topic_type_hash': topic.type_hash},
-        )
-
-    def _finish_file(self) -> None:
-        if self._writer is not None and self._stream is not None:
-            self._writer.finish()  # type: ignore[no-untyped-call]
-            self._stream.close()
-        self._writer = None
-        self._stream = None
+            file.register(topic)
+        self._files.append(file.stats)
+        self._open.append(file)
+        file.add_metadata(metadata(self.topics, self._files))
 
     def __enter__(self) -> Self:
         return self

@@ -11,16 +11,30 @@ entries per side (12,001 at 1 kHz for the 12 s row); each sample costs
 amortised O(1) queue work plus one vectorised pass over the queue.
 
 Samples are placed on the stream's grid by their stamps, index = round((t -
-t0) / period). A missing index (a dropped message) or a non-finite value is
-unknown: runs go on through it on its sides, the sample is counted as
-unknown, and the status is ERROR at it. A stamp at or before the last one is
-rejected (counted, ERROR). The watchdog, :meth:`SafetyMonitor.check`, turns
-the status to ERROR when nothing has come for more than ``stale_periods``
-periods, so a sensor dropout never reads as safe.
+t0) / period). A missing index (a dropped message, a stamp that skips ahead)
+or a non-finite value is unknown: runs go on through it on its sides, the
+sample is counted as unknown, and the status is ERROR at it. A stamp that is
+not a time, or at or before the last one, is rejected (counted, ERROR).
+
+**Runs.** The monitor's state changes only by these rules: a stamp going
+back never starts a new run (a new ride) by itself. A new run starts on
+:meth:`SafetyMonitor.reset` (an explicit reset) or when the stream's source
+announces that it starts again (:meth:`SafetyMonitor.announce_restart`: a
+replay looping, seeking back, started anew). The announcement may come just
+before the first sample of the new run or just after it: samples refused
+for going back are judged meanwhile as the start of a possible next run,
+which the announcement adopts and :meth:`SafetyMonitor.cancel_restart` (no
+announcement in time) forgets, its samples staying rejected.
+
+The watchdog, :meth:`SafetyMonitor.check`, turns the status to ERROR when
+nothing has come for more than ``stale_after`` seconds, so a sensor dropout
+never reads as safe; :meth:`SafetyMonitor.stop` says the same when the
+monitor itself goes while the stream may go on.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from enum import IntEnum
 from typing import TYPE_CHECKING
@@ -37,6 +51,7 @@ if TYPE_CHECKING:
     IntArray = npt.NDArray[np.int64]
 
 SIDES = ('x+', 'y+', 'z+', 'x-', 'y-', 'z-')
+STALE_AFTER = 0.25  # s: the watchdog's default, well above a 1 kHz stream's jitter
 
 
 class Level(IntEnum):
@@ -52,9 +67,10 @@ class Status:
     """The monitor's verdict after a sample (or a watchdog check).
 
     Attributes:
-        stamp: time of the last sample, s (NaN before the first).
-        level: OK, WARN (within ``warn_margin`` of the envelope, or violated
-            earlier) or ERROR (beyond it now, unknown sample, stale stream).
+        stamp: time of the last sample of the run, s (NaN before the first).
+        level: OK, WARN (within ``warn_margin`` of the envelope, violated
+            earlier, or samples of another publisher refused earlier) or ERROR
+            (beyond it now, unknown or refused sample, stale stream).
         message: what the level means, for people.
         margin: (6,) margin of each side now, g (positive inside; :data:`SIDES` order).
         level_g: (6,) the level of the exposure that sets each margin, positive g on its side.
@@ -65,8 +81,12 @@ class Status:
             sample counts once however many sides).
         samples: samples placed on the grid so far (missing ones included).
         unknown: samples that were missing or not finite.
-        rejected: samples refused for a stamp at or before the last one.
-        stale: nothing has come for more than ``stale_periods`` periods.
+        rejected: samples refused: a stamp that is not a time or not after
+            the last one, or a sample of another publisher (``foreign``).
+        foreign: of those, samples refused as another publisher's (:meth:`SafetyMonitor.refuse`).
+        stale: nothing has come for more than ``stale_after`` s (or the monitor stopped).
+        run: the run the status is of: 1 from the start, one more after
+            each reset or announced restart.
 
     """
 
@@ -82,7 +102,9 @@ class Status:
     samples: int
     unknown: int
     rejected: int
+    foreign: int
     stale: bool
+    run: int
 
     def axis_margin(self) -> FloatArray:
         """(3,) margin of each axis now, the smaller of its two sides, g."""
@@ -90,45 +112,75 @@ class Status:
 
 
 class _Queue:
-    """One side's monotone queue of (sample index, value), values increasing from the oldest."""
+    """One side's monotone queue of (sample index, value), values increasing from the oldest.
+
+    Each entry also keeps ``prev``, the index its run starts after: the entry
+    before it in the queue, or the last one dropped from the head before it
+    came. An entry's run is ``now - prev`` samples.
+    """
 
     def __init__(self, capacity: int) -> None:
-        self.index: IntArray = np.zeros(2 * capacity + 2, dtype=np.int64)
-        self.value: FloatArray = np.zeros(2 * capacity + 2)
+        size = 2 * capacity + 2
+        self.index: IntArray = np.zeros(size, dtype=np.int64)
+        self.prev: IntArray = np.zeros(size, dtype=np.int64)
+        self.value: FloatArray = np.zeros(size)
         self.head = self.tail = 0
-        self.before = -1  # index just before the oldest entry's run (-1: the stream's start)
+        self.before = -1  # the last index dropped from the head (-1: the stream's start)
 
     def push(self, index: int, value: float, window: int) -> None:
         """Add sample ``index``; keep only the last ``window`` samples' entries."""
-        tail = self.tail
-        while tail > self.head and self.value[tail - 1] >= value:
+        head, tail, values = self.head, self.tail, self.value
+        while tail > head and values[tail - 1] >= value:
             tail -= 1
-        if tail == self.value.size:  # compact: live entries back to the start
-            live = tail - self.head
-            self.index[:live] = self.index[self.head : tail]
-            self.value[:live] = self.value[self.head : tail]
-            self.head, tail = 0, live
-        self.index[tail], self.value[tail] = index, value
+        if tail == values.size:  # compact: live entries back to the start
+            live = tail - head
+            self.index[:live] = self.index[head:tail]
+            self.prev[:live] = self.prev[head:tail]
+            values[:live] = values[head:tail]
+            self.head, head, tail = 0, 0, live
+        self.prev[tail] = self.index[tail - 1] if tail > head else self.before
+        self.index[tail], values[tail] = index, value
         self.tail = tail + 1
         self.drop(index, window)
 
     def drop(self, now: int, window: int) -> None:
         """Forget entries older than the last ``window`` samples ending at ``now``."""
-        while self.head < self.tail and self.index[self.head] <= now - window:
+        oldest = now - window
+        while self.head < self.tail and self.index[self.head] <= oldest:
             self.before = int(self.index[self.head])
             self.head += 1
 
     def margin(self, now: int, allowed: FloatArray) -> tuple[float, float, int]:
         """Smallest allowed(run) - value over the entries, with that entry's value and run."""
-        if self.head == self.tail:
-            return np.inf, np.nan, 0
-        index = self.index[self.head : self.tail]
-        previous = np.concatenate([[self.before], index[:-1]])
-        runs = np.minimum(now - previous, allowed.size - 1)
-        values = self.value[self.head : self.tail]
-        margins = allowed[runs] - values
-        worst = int(np.argmin(margins))
-        return float(margins[worst]), float(values[worst]), int(runs[worst])
+        head, tail = self.head, self.tail
+        if head == tail:
+            return math.inf, math.nan, 0
+        runs = now - self.prev[head:tail]
+        longest = allowed.size - 1  # only the oldest entry's run can be longer (window)
+        runs[0] = min(runs[0], longest)
+        margins = allowed[runs]
+        margins -= self.value[head:tail]
+        worst = int(margins.argmin())
+        return float(margins[worst]), float(self.value[head + worst]), int(runs[worst])
+
+
+class _Run:
+    """The state of one run of the stream: its grid, queues and counts, and its last status."""
+
+    def __init__(self, window: int, number: int, status: Status) -> None:
+        self.number = number
+        self.queues = [_Queue(window) for _ in SIDES]
+        self.origin: float | None = None
+        self.last = -1  # index of the last sample placed
+        self.stamp = math.nan
+        self.violated_samples = np.zeros(len(SIDES), dtype=np.int64)
+        self.beyond_samples = 0  # samples with some side beyond the envelope
+        self.unknown = self.rejected = self.foreign = 0
+        self.status = status
+
+    def behind(self, stamp: float, period: float) -> bool:
+        """Whether a sample at ``stamp`` s falls at or before the last one on the grid."""
+        return self.origin is not None and round((stamp - self.origin) / period) <= self.last
 
 
 class SafetyMonitor:
@@ -138,11 +190,7 @@ class SafetyMonitor:
         envelope: the admissible levels and rule.
         period: the stream's sample period, s.
         warn_margin: WARN when a margin is below this, g.
-        stale_periods: the watchdog's limit, in periods without a sample.
-        restart_after: a stamp this much earlier than the last one (s) starts a
-            new run (a replay looping, a graph started again): the history is
-            forgotten and the counts start again; a smaller step back is a
-            rejected sample.
+        stale_after: the watchdog's limit, s without a sample.
 
     Raises:
         RideError: a period, margin or watchdog limit that is not positive.
@@ -155,16 +203,11 @@ class SafetyMonitor:
         *,
         period: float,
         warn_margin: float = 0.5,
-        stale_periods: float = 3.0,
-        restart_after: float = 1.0,
+        stale_after: float = STALE_AFTER,
     ) -> None:
-        for name, value in (
-            ('period', period),
-            ('stale_periods', stale_periods),
-            ('restart_after', restart_after),
-        ):
+        for name, value, unit in (('period', period, 's'), ('stale_after', stale_after, 's')):
             if not (np.isfinite(value) and value > 0):
-                msg = f'ride safety monitor: {name} = {value} must be positive'
+                msg = f'ride safety monitor: {name} = {value} {unit} must be positive'
                 raise RideError(msg)
         if not (np.isfinite(warn_margin) and warn_margin >= 0):
             msg = f'ride safety monitor: warn_margin = {warn_margin} g must not be negative'
@@ -172,94 +215,148 @@ class SafetyMonitor:
         self.envelope = envelope
         self.period = float(period)
         self.warn_margin = float(warn_margin)
-        self.stale_periods = float(stale_periods)
+        self.stale_after = float(stale_after)
         self._allowed = allowed_by_samples(envelope, self.period)  # (6, W + 1)
         self._window = self._allowed.shape[1] - 1
-        self.restart_after = float(restart_after)
-        self.runs = 0
-        self._start_run()
-        self._status = self._idle()
-
-    def _start_run(self) -> None:
-        """Forget the stream: the next sample starts a new run (a new ride)."""
-        self._queues = [_Queue(self._window) for _ in SIDES]
-        self._origin: float | None = None
-        self._last = -1  # index of the last sample placed
-        self._stamp = np.nan
-        self._violated_samples = np.zeros(len(SIDES), dtype=np.int64)
-        self._beyond_samples = 0  # samples with some side beyond the envelope
-        self._unknown = self._rejected = 0
-        self.runs += 1
+        self._run = self._new_run(1, 'no acceleration sample yet')
+        self._next: _Run | None = None  # the possible next run (samples refused for going back)
+        self._armed = False  # a restart announced before its first sample
 
     @property
     def status(self) -> Status:
         """The last status."""
-        return self._status
+        return self._run.status
+
+    @property
+    def runs(self) -> int:
+        """The current run's number: 1, then one more per reset or announced restart."""
+        return self._run.number
+
+    @property
+    def restart_pending(self) -> bool:
+        """A restart is announced and not yet under way, or samples wait for its announcement."""
+        return self._armed or self._next is not None
+
+    def reset(self) -> Status:
+        """Forget the run: the next sample starts a new one (an explicit reset)."""
+        self._run = self._new_run(self._run.number + 1, 'reset: no sample of the new run yet')
+        self._next, self._armed = None, False
+        return self.status
+
+    def announce_restart(self) -> Status:
+        """The stream's source starts again: a new run, with the samples refused meanwhile.
+
+        The samples refused for going back since the announcement was due
+        become the new run's first ones; without any, the next sample that
+        goes back starts it (until :meth:`cancel_restart`).
+        """
+        if self._next is not None:
+            self._next.number = self._run.number + 1
+            self._run, self._next = self._next, None
+        else:
+            self._armed = True
+        return self.status
+
+    def cancel_restart(self) -> None:
+        """No restart after all: forget the announcement, or the samples that waited for one."""
+        self._next, self._armed = None, False
 
     def update(self, stamp: float, force: FloatArray) -> Status:
         """Take one sample: ``force`` (3,) in g on the passenger axes at ``stamp`` s."""
-        force = np.asarray(force, dtype=np.float64).reshape(len(AXES))
-        if not np.isfinite(stamp):
-            self._rejected += 1
-            self._status = self._with(Level.ERROR, f'sample at {stamp} s rejected: not a time')
-            return self._status
-        if stamp < self._stamp - self.restart_after:
-            self._start_run()
-        if self._origin is None:
-            self._origin = float(stamp)
-        index = round((float(stamp) - self._origin) / self.period)
-        if index <= self._last:
-            self._rejected += 1
-            self._status = self._with(
-                Level.ERROR, f'sample at {stamp} s rejected: not after the last one'
-            )
-            return self._status
-        missing = index - self._last - 1
-        self._unknown += missing
-        signal = np.concatenate([force, -force])
-        known = np.isfinite(signal)
-        finite = bool(known.all())
-        self._unknown += not finite
-        margins = np.empty(len(SIDES))
-        levels = np.empty(len(SIDES))
-        runs = np.empty(len(SIDES), dtype=np.int64)
-        for side, queue in enumerate(self._queues):
-            if known[side]:
-                queue.push(index, float(signal[side]), self._window)
+        stamp = float(stamp)
+        run = self._run
+        if not math.isfinite(stamp):
+            return self._refuse(run, f'sample at {stamp} s rejected: not a time')
+        if run.behind(stamp, self.period):
+            if self._armed:
+                self._armed = False
+                run = self._run = self._new_run(run.number + 1, '')
             else:
-                queue.drop(index, self._window)
-            margins[side], levels[side], runs[side] = queue.margin(index, self._allowed[side])
-        self._last, self._stamp = index, float(stamp)
-        violated = margins < 0
-        self._violated_samples += violated
-        self._beyond_samples += bool(violated.any())
-        self._status = self._assess(
-            margins,
-            levels,
-            np.asarray(runs * self.period, dtype=np.float64),
-            violated,
-            finite=finite,
-            missing=missing,
-        )
-        return self._status
+                following = self._next or self._new_run(run.number + 1, '')
+                if following.behind(stamp, self.period):
+                    following.rejected += 1
+                else:
+                    self._judge(following, stamp, force)
+                self._next = following
+                return self._refuse(
+                    run,
+                    f'sample at {stamp:.3f} s rejected: not after the last one, '
+                    f"{run.stamp:.3f} s (a new run needs a reset or the source's restart)",
+                )
+        else:
+            self._next = None  # the stream goes on: what went back was a stray sample
+        return self._judge(run, stamp, force)
+
+    def refuse(self, message: str) -> Status:
+        """Refuse a sample of another publisher than the stream's source: ERROR, counted."""
+        self._run.foreign += 1
+        return self._refuse(self._run, message)
 
     def check(self, now: float) -> Status:
-        """The watchdog: ERROR when no sample has come for more than ``stale_periods`` periods.
+        """The watchdog: ERROR when no sample has come for more than ``stale_after`` s.
 
         Args:
             now: the current time on the stream's clock, s.
 
         """
-        silent = now - self._stamp if np.isfinite(self._stamp) else np.inf
-        if silent > self.stale_periods * self.period:
-            since = 'no sample yet' if np.isinf(silent) else f'no sample for {silent:.3f} s'
-            self._status = self._with(
-                Level.ERROR, f'acceleration stream stale: {since}', stale=True
-            )
-        return self._status
+        run = self._run
+        silent = now - run.stamp if math.isfinite(run.stamp) else math.inf
+        if silent > self.stale_after:
+            since = 'no sample yet' if math.isinf(silent) else f'no sample for {silent:.3f} s'
+            run.status = self._with(run, Level.ERROR, f'acceleration stream stale: {since}')
+            run.status = replace(run.status, stale=True)
+        return run.status
+
+    def stop(self) -> Status:
+        """The monitor goes: ERROR and stale, since no later sample will be judged."""
+        run = self._run
+        last = 'no sample' if math.isnan(run.stamp) else f'last sample at {run.stamp:.3f} s'
+        message = f'acceleration stream no longer judged: the monitor stopped ({last})'
+        run.status = replace(self._with(run, Level.ERROR, message), stale=True)
+        return run.status
+
+    def _judge(self, run: _Run, stamp: float, force: FloatArray) -> Status:
+        """Place a sample after the run's last one on its grid and judge it."""
+        if run.origin is None:
+            run.origin = stamp
+        index = round((stamp - run.origin) / self.period)
+        missing = index - run.last - 1
+        fx, fy, fz = np.asarray(force, dtype=np.float64).reshape(len(AXES)).tolist()
+        signal = (fx, fy, fz, -fx, -fy, -fz)
+        finite = math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)
+        run.unknown += missing + (not finite)
+        margins, levels, runs = [], [], []
+        allowed, window = self._allowed, self._window
+        for side, queue in enumerate(run.queues):
+            value = signal[side]
+            if math.isfinite(value):
+                queue.push(index, value, window)
+            else:
+                queue.drop(index, window)
+            least, level, length = queue.margin(index, allowed[side])
+            margins.append(least)
+            levels.append(level)
+            runs.append(length)
+        run.last, run.stamp = index, stamp
+        margin = np.array(margins)
+        violated = margin < 0
+        if violated.any():
+            run.violated_samples += violated
+            run.beyond_samples += 1
+        run.status = self._assess(
+            run,
+            margin,
+            np.array(levels),
+            np.array(runs, dtype=np.float64) * self.period,
+            violated,
+            finite=finite,
+            missing=missing,
+        )
+        return run.status
 
     def _assess(
         self,
+        run: _Run,
         margins: FloatArray,
         levels: FloatArray,
         exposures: FloatArray,
@@ -269,7 +366,7 @@ class SafetyMonitor:
         missing: int,
     ) -> Status:
         """The status after a sample."""
-        worst = int(np.argmin(margins))
+        worst = int(margins.argmin())
         if violated.any():
             names = ', '.join(s for s, v in zip(SIDES, violated, strict=True) if v)
             level, message = (
@@ -281,12 +378,17 @@ class SafetyMonitor:
             )
         elif not finite or missing:
             what = 'non-finite acceleration' if not finite else f'{missing} missing sample(s)'
-            level, message = Level.ERROR, f'{what} at {self._stamp:.3f} s: safety unknown'
-        elif self._beyond_samples:
-            seconds = self._beyond_samples * self.period
+            level, message = Level.ERROR, f'{what} at {run.stamp:.3f} s: safety unknown'
+        elif run.beyond_samples:
+            seconds = run.beyond_samples * self.period
             level, message = (
                 Level.WARN,
                 f'within the envelope; violated for {seconds:.2f} s earlier',
+            )
+        elif run.foreign:
+            level, message = (
+                Level.WARN,
+                f'within the envelope; {run.foreign} sample(s) of another publisher refused',
             )
         elif margins[worst] < self.warn_margin:
             level, message = (
@@ -296,28 +398,30 @@ class SafetyMonitor:
         else:
             level, message = Level.OK, f'within the envelope (margin {margins[worst]:.2f} g)'
         return Status(
-            stamp=self._stamp,
+            stamp=run.stamp,
             level=level,
             message=message,
             margin=margins,
             level_g=levels,
             exposure=exposures,
             violated=violated,
-            violated_seconds=np.asarray(self._violated_samples * self.period, dtype=np.float64),
-            beyond_seconds=self._beyond_samples * self.period,
-            samples=self._last + 1,
-            unknown=self._unknown,
-            rejected=self._rejected,
+            violated_seconds=np.asarray(run.violated_samples * self.period, dtype=np.float64),
+            beyond_seconds=run.beyond_samples * self.period,
+            samples=run.last + 1,
+            unknown=run.unknown,
+            rejected=run.rejected,
+            foreign=run.foreign,
             stale=False,
+            run=run.number,
         )
 
-    def _idle(self) -> Status:
-        """The status before any sample: ERROR, nothing known yet."""
+    def _new_run(self, number: int, message: str) -> _Run:
+        """A run before any sample: ERROR, nothing known yet."""
         count = len(SIDES)
-        return Status(
-            stamp=np.nan,
+        idle = Status(
+            stamp=math.nan,
             level=Level.ERROR,
-            message='no acceleration sample yet',
+            message=message,
             margin=np.full(count, np.nan),
             level_g=np.full(count, np.nan),
             exposure=np.zeros(count),
@@ -327,16 +431,27 @@ class SafetyMonitor:
             samples=0,
             unknown=0,
             rejected=0,
+            foreign=0,
             stale=False,
+            run=number,
         )
+        return _Run(self._window, number, idle)
 
-    def _with(self, level: Level, message: str, *, stale: bool = False) -> Status:
-        """The last status with another level and message, and the current counts."""
+    def _refuse(self, run: _Run, message: str) -> Status:
+        """Count a refused sample of the run: ERROR, the rest of its status as it was."""
+        run.rejected += 1
+        run.status = self._with(run, Level.ERROR, message)
+        return run.status
+
+    @staticmethod
+    def _with(run: _Run, level: Level, message: str) -> Status:
+        """The run's last status with another level and message, and its current counts."""
         return replace(
-            self._status,
+            run.status,
             level=level,
             message=message,
-            unknown=self._unknown,
-            rejected=self._rejected,
-            stale=stale,
+            unknown=run.unknown,
+            rejected=run.rejected,
+            foreign=run.foreign,
+            stale=False,
         )

@@ -148,6 +148,19 @@ class Profile:
         if self.alpha_s < 0:
             msg = f'ride profile: alpha_s = {self.alpha_s} m must not be negative'
             raise RideError(msg)
+        # the motion is differentiated to its jerk, amplitude omega^3: a number, or refused
+        for amplitude, omega in (('alpha_s', 'omega_s'), ('alpha_6', 'omega_6')):
+            size, rate = getattr(self, amplitude), getattr(self, omega)
+            try:
+                jerk = abs(size) * abs(rate) ** 3
+            except OverflowError:
+                jerk = math.inf
+            if not math.isfinite(jerk):
+                msg = (
+                    f'ride profile: {amplitude} = {size}, {omega} = {rate} rad/s: the jerk of '
+                    f'the motion, {amplitude} {omega}^3, overflows'
+                )
+                raise RideError(msg)
 
     @classmethod
     def of(cls, vector: FloatArray, *, alpha_6: float = math.pi / 4) -> Profile:

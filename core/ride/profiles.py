@@ -31,6 +31,8 @@ if TYPE_CHECKING:
     FloatArray = npt.NDArray[np.float64]
 
 SPLINE_DEGREE = 5
+#: the profile parameters of each driven coordinate, in DRIVEN order
+DRIVERS = (('omega_1',), ('alpha_s', 'omega_s'), ('omega_5',), ('alpha_6', 'omega_6'))
 
 
 def times(duration: float, period: float, *, start: float | None = None) -> FloatArray:
@@ -63,20 +65,37 @@ def _linear(omega: float, t: FloatArray) -> FloatArray:
 
 
 def profile_jets(profile: Profile, t: FloatArray) -> FloatArray:
-    """(4, N, 4) jets of theta1, s, theta5, theta6 along the source's profiles at ``t`` (s)."""
+    """(4, N, 4) jets of theta1, s, theta5, theta6 along the source's profiles at ``t`` (s).
+
+    Raises:
+        RideError: a coordinate that is not a number at some instant (an angular
+            rate so high that omega t overflows); the parameters that drive it are named.
+
+    """
     t = np.asarray(t, dtype=np.float64)
     omega = profile.omega_s
-    c, s = np.cos(omega * t), np.sin(omega * t)
-    stroke = profile.alpha_s * np.stack([1 - c, omega * s, omega**2 * c, -(omega**3) * s])
-    return np.stack(
-        [
-            _linear(profile.omega_1, t),
-            stroke,
-            _linear(profile.omega_5, t),
-            _sine(profile.alpha_6, profile.omega_6, t),
-        ],
-        axis=2,
-    )
+    with np.errstate(over='ignore', invalid='ignore'):
+        c, s = np.cos(omega * t), np.sin(omega * t)
+        stroke = profile.alpha_s * np.stack([1 - c, omega * s, omega**2 * c, -(omega**3) * s])
+        driven = np.stack(
+            [
+                _linear(profile.omega_1, t),
+                stroke,
+                _linear(profile.omega_5, t),
+                _sine(profile.alpha_6, profile.omega_6, t),
+            ],
+            axis=2,
+        )
+    bad = ~np.isfinite(driven)
+    if bad.any():
+        _, sample, coordinate = np.argwhere(bad)[0]
+        drivers = ', '.join(f'{name} = {getattr(profile, name)}' for name in DRIVERS[coordinate])
+        msg = (
+            f'ride profile: {DRIVEN[coordinate]} is not a number at t = {t[sample]:g} s '
+            f'({drivers}: too fast)'
+        )
+        raise RideError(msg)
+    return driven
 
 
 def sampled_jets(samples_t: FloatArray, samples: FloatArray, t: FloatArray) -> FloatArray:

@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointKinematics.msg"
   "msg/MuscleForces.msg"
   "msg/RideSafety.msg"
+  "msg/CaptureEvent.msg"
+  "msg/RotationFrame.msg"
   "srv/Seek.srv"
   DEPENDENCIES std_msgs
 )

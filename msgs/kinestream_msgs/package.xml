@@ -3,7 +3,7 @@
 <package format="3">
   <name>kinestream_msgs</name>
   <version>0.1.0</version>
-  <description>Messages and services of kinestream: marker, force-plate and analog frames, replay status.</description>
+  <description>Messages and services of kinestream: marker, force-plate, analog and rotation frames, capture events, replay status.</description>
   <maintainer email="maintainers@kinestream.org">kinestream maintainers</maintainer>
   <license>Apache-2.0</license>
 

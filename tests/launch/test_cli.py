@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import Spinner, wait_for
 
 from kinestream.core.bag.reader import read_decoded
 from kinestream.core.opensim_files import read_table
@@ -262,15 +263,26 @@ def test_cli_export_torques_and_muscle_forces(gait_bag: Path, tmp_path: Path) ->
         assert int(check.stdout) == len(table.columns) - 1
 
 
-def test_cli_record_live_topics(data: Path, tmp_path: Path) -> None:
+def test_cli_record_live_topics(data: Path, tmp_path: Path, ros_context: object) -> None:
     from subprocess import PIPE, Popen  # noqa: PLC0415
+
+    from rclpy.node import Node  # noqa: PLC0415
+
+    from kinestream_msgs.msg import RideSafety  # noqa: PLC0415
 
     ride = Popen(
         [sys.executable, '-m', 'kinestream.launch.cli', 'ride', '--ride',
          str(data / 'winx' / 'winx_ride.json'), '--loop'],
         stdout=PIPE, stderr=PIPE, text=True,
     )  # fmt: skip
+    watcher = Node('verdict_watcher', context=ros_context)
+    seen: list[RideSafety] = []
+    watcher.create_subscription(RideSafety, '/ride/safety', seen.append, 10)
+    spinner = Spinner(ros_context, [watcher])
     try:
+        # the ride's node processes start in a few seconds (more on a loaded machine): record
+        # once its verdicts flow, so that the 6 s recorded are 6 s of the ride
+        wait_for(lambda: bool(seen), 60.0, 'the ride to publish /ride/safety', poll=0.05)
         bag = tmp_path / 'live'
         result = kinestream(
             'record', '--output', str(bag), '--topics', '/ride/safety', '--duration', '6'
@@ -280,5 +292,7 @@ def test_cli_record_live_topics(data: Path, tmp_path: Path) -> None:
         verdicts = [m for _, _, m in read_decoded(bag, topics=['/ride/safety'])]
         assert len(verdicts) > 50  # 100 Hz for the seconds the ride was on while recording
     finally:
+        spinner.stop()
+        watcher.destroy_node()
         ride.terminate()
         ride.communicate(timeout=30)

@@ -104,7 +104,8 @@ def test_play_bag_topic_filter(demo_bag: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ('name', 'reason'), [('nowhere.c3d', 'no such file'), ('c3d/Eb015si.c3d', 'MIPS')]
+    ('name', 'reason'),
+    [('nowhere.c3d', 'no such file'), ('custom/JOTH_Fin_PD.csv', 'unknown kind of capture file')],
 )
 def test_replay_c3d_bad_file_fails_fast_and_records_nothing(
     tmp_path: Path, data: Path, name: str, reason: str

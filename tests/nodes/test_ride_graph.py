@@ -20,7 +20,7 @@ from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.monitor import SafetyMonitor
 from kinestream.core.ride.parameters import STANDARD_GRAVITY, load_winx
 from kinestream.core.ride.session import ride_stream
-from kinestream.launch.ride import RATE_0_SILENCE, stale_periods
+from kinestream.launch.ride import RATE_0_SILENCE, stale_after
 from kinestream.nodes.joint_messages import header, stamp_seconds
 from kinestream.nodes.ride_replay import RideReplay
 from kinestream.nodes.ride_safety import RideSafetyNode
@@ -74,7 +74,7 @@ def test_ride_graph_publishes_the_core_verdict(ros_context, data: Path) -> None:
         context=ros_context,
         parameter_overrides=[
             Parameter('period', value=period),
-            Parameter('stale_periods', value=1e6),
+            Parameter('stale_after', value=1e6),
         ],
     )
     spinner = Spinner(ros_context, [collector, safety])
@@ -143,7 +143,8 @@ def test_ride_safety_watchdog_and_nan(ros_context) -> None:
         context=ros_context,
         parameter_overrides=[
             Parameter('period', value=period),
-            Parameter('stale_periods', value=20.0),
+            Parameter('stale_after', value=0.2),
+            Parameter('source', value='accel_source'),
         ],
     )
     source = Node('accel_source', context=ros_context)
@@ -191,7 +192,8 @@ def test_ride_safety_at_rate_0_still_finds_a_stream_that_stops(ros_context) -> N
         context=ros_context,
         parameter_overrides=[
             Parameter('period', value=period),
-            Parameter('stale_periods', value=stale_periods(0.0, period)),
+            Parameter('stale_after', value=stale_after(0.0, period)),
+            Parameter('source', value='accel_source'),
         ],
     )
     source = Node('accel_source', context=ros_context)

@@ -1,7 +1,9 @@
-"""Recording round trips: our writer, read back by rosbags and by mcap-ros2; split; recovery."""
+"""Recordings: our writer read back by rosbags and mcap; splits, rosbag2 metadata, recovery."""
 
 from __future__ import annotations
 
+import itertools
+import shutil
 import signal
 import subprocess
 import sys
@@ -9,17 +11,20 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pytest
+import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from kinestream.core.bag.reader import bag_info, read_messages
+from kinestream.core.bag.recover import main as reindex
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
 from kinestream.core.bag.writer import BagWriter
 from kinestream.core.c3d import read_c3d
 from kinestream.core.errors import BagError
+from kinestream.core.info import describe
 from kinestream.core.mocap_messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
 from kinestream.core.timeline import to_ns
 
@@ -180,3 +185,142 @@ def test_bag_recover_after_kill_keeps_every_completed_chunk(
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         assert sum(1 for _ in reader.messages()) == kept
     assert (bag / 'killed_0.mcap.truncated').exists()
+
+
+def rosbag2_records(file: Path) -> list[dict]:
+    """The rosbag2 Metadata records of an MCAP file, as mcap reads them, their YAML parsed."""
+    with file.open('rb') as stream:
+        records = list(make_reader(stream).iter_metadata())
+    assert {r.name for r in records} == {'rosbag2'}
+    return [yaml.safe_load(r.metadata['serialized_metadata']) for r in records]
+
+
+def test_bag_writer_rosbag2_metadata_record_as_rosbag2_storage_mcap(
+    tmp_path: Path, capture
+) -> None:
+    bag = tmp_path / 'bag'
+    record(bag, capture, max_file_size=100_000, chunk_size=20_000)
+    final = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    files = bag_info(bag).files
+    assert len(files) > 2
+    for k, file in enumerate(files):
+        opened, finished = rosbag2_records(file)  # one when opened, one when finished
+        assert [f['path'] for f in opened['files']] == [f.name for f in files[: k + 1]]
+        assert opened['files'][k]['message_count'] == 0
+        assert opened['version'] == final['version'] == 9
+        # finished once its successor took every topic past it: its own count is final
+        assert finished['files'][k] == final['files'][k]
+    assert rosbag2_records(files[-1])[-1] == final
+
+
+def test_bag_writer_without_messages_leaves_nothing(tmp_path: Path, capture) -> None:
+    bag = tmp_path / 'bag'
+    writer = BagWriter(bag)
+    writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
+    assert writer.close() is None
+    assert not bag.exists()
+    record(bag, capture)  # the same path takes a recording afterwards
+    assert bag_info(bag).message_counts['/mocap/markers'] == capture.n_frames
+
+
+def file_log_times(file: Path) -> list[int]:
+    """Log times of an MCAP file's messages, read by mcap itself."""
+    with file.open('rb') as stream:
+        return [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
+
+
+def test_bag_split_log_times_never_go_back_across_files(tmp_path: Path, capture) -> None:
+    # the analogs come 40 frames behind the markers, as a topic that lags another
+    bag = tmp_path / 'bag'
+    lag = 40
+    stamps = [to_ns(t) for t in capture.frame_times]
+    with BagWriter(bag, max_file_size=100_000, chunk_size=20_000) as writer:
+        writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
+        writer.add_topic(TopicInfo('/mocap/analogs', ANALOG_FRAME, (QOS,)))
+        for i in range(capture.n_frames + lag):
+            if i < capture.n_frames:
+                writer.write('/mocap/markers', marker_frame(capture, i, 'lab'), log_time=stamps[i])
+            if i >= lag:
+                frame = analog_frame(capture, i - lag, 'lab')
+                writer.write('/mocap/analogs', frame, log_time=stamps[i - lag])
+    files = bag_info(bag).files
+    assert len(files) > 2
+    spans = [(min(t), max(t)) for t in map(file_log_times, files)]
+    for (_, end), (start, _) in itertools.pairwise(spans):
+        assert end < start
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        for connection, timestamp, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            assert message.header.stamp.sec * 10**9 + message.header.stamp.nanosec == timestamp
+
+
+def test_bag_split_message_older_than_a_finished_file_keeps_its_time_as_publish_time(
+    tmp_path: Path, capture
+) -> None:
+    # a replay looping back to its first frame after two files were finished
+    bag = tmp_path / 'bag'
+    stamps = [to_ns(t) for t in capture.frame_times]
+    with BagWriter(bag, max_file_duration=250_000_000) as writer:
+        writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
+        for i in [*range(capture.n_frames), 0]:
+            writer.write('/mocap/markers', marker_frame(capture, i, 'lab'), log_time=stamps[i])
+    last = bag_info(bag).files[-1]
+    with last.open('rb') as stream:
+        messages = [m for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
+    looped = messages[-1]
+    assert looped.publish_time == stamps[0]
+    spans = [(min(t), max(t)) for t in map(file_log_times, bag_info(bag).files)]
+    assert all(end < start for (_, end), (start, _) in itertools.pairwise(spans))
+    # logged at the earliest time still open: past every finished file, before its own file
+    assert spans[-2][1] < looped.log_time <= min(m.log_time for m in messages[:-1])
+
+
+def test_bag_single_mcap_file_reads_as_the_bag_of_that_file(tmp_path: Path, capture) -> None:
+    bag = tmp_path / 'bag'
+    record(bag, capture)
+    (file,) = bag_info(bag).files
+    whole, single = bag_info(bag), bag_info(file)
+    assert single.files == (file,)
+    assert single.topics == whole.topics
+    assert single.message_counts == whole.message_counts
+    assert (single.start, single.duration) == (whole.start, whole.duration)
+    assert list(read_messages(file)) == list(read_messages(bag))
+
+
+def test_bag_truncated_file_names_truncation_and_reindex(tmp_path: Path, capture) -> None:
+    bag = tmp_path / 'bag'
+    record(bag, capture, chunk_size=20_000)
+    (file,) = bag_info(bag).files
+    file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
+    reindex = (
+        f'{file}: truncated: .* `kinestream-bag-reindex {bag}` recovers the messages it holds '
+        rf'\(move {bag}/metadata.yaml away first\)'
+    )
+    with pytest.raises(BagError, match=reindex):
+        list(read_messages(bag))
+    with pytest.raises(BagError, match=reindex):
+        describe(bag)
+    with pytest.raises(BagError, match=f'{file}: truncated'):
+        bag_info(file)
+    (bag / 'metadata.yaml').unlink()
+    recovery = recover(bag)
+    assert recovery.repaired == (file.name,)
+    assert 0 < recovery.messages[file.name] < 2 * capture.n_frames
+    assert len(rosbag2_records(file)) == 1  # the record written when it was opened, kept
+
+
+def test_bag_recover_refuses_a_file_that_is_not_mcap(
+    tmp_path: Path, data: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    c3d = data / 'custom' / 'ChgtDirection04.c3d'
+    file = bag / 'bag_0.mcap'
+    shutil.copyfile(c3d, file)
+    with pytest.raises(BagError, match=f'{file}: not an MCAP file'):
+        recover(bag)
+    assert sorted(p.name for p in bag.iterdir()) == ['bag_0.mcap']  # nothing written
+    assert file.read_bytes() == c3d.read_bytes()
+    assert reindex([str(bag)]) == 1  # kinestream-bag-reindex
+    assert 'not an MCAP file' in capsys.readouterr().err
+    assert not (bag / 'metadata.yaml').exists()

@@ -20,19 +20,19 @@ def test_monitor_before_any_sample_is_error() -> None:
 
 
 def test_monitor_watchdog_on_a_stream_that_stops() -> None:
-    monitor = SafetyMonitor(EAGER_2016, period=PERIOD)
+    monitor = SafetyMonitor(EAGER_2016, period=PERIOD, stale_after=0.25)
     for k in range(100):
         assert monitor.update(k * PERIOD, REST).level is Level.OK
     last = 99 * PERIOD
-    assert monitor.check(last + 2.9 * PERIOD).level is Level.OK
-    status = monitor.check(last + 3.1 * PERIOD)
+    assert monitor.check(last + 0.24).level is Level.OK
+    status = monitor.check(last + 0.26)
     assert status.level is Level.ERROR
     assert status.stale
     assert 'stale' in status.message
     # the stream comes back: judged again
-    assert monitor.update(last + 10 * PERIOD, REST).level is Level.ERROR  # 9 samples missing
-    assert monitor.status.unknown == 9
-    assert monitor.update(last + 11 * PERIOD, REST).level is Level.OK
+    assert monitor.update(last + 27 * PERIOD, REST).level is Level.ERROR  # 26 samples missing
+    assert monitor.status.unknown == 26
+    assert monitor.update(last + 28 * PERIOD, REST).level is Level.OK
 
 
 def test_monitor_rejects_stamps_out_of_order() -> None:
@@ -66,31 +66,17 @@ def test_monitor_memory_is_bounded() -> None:
     window = round(12.0 / PERIOD)
     for k in range(3 * window):  # increasing: every sample stays in the queue until it ages out
         monitor.update(k * PERIOD, REST * (1 + k * 1e-6))
-    for queue in monitor._queues:
+    for queue in monitor._run.queues:
         assert queue.tail - queue.head <= window
         assert queue.value.size <= 2 * window + 2
 
 
 @pytest.mark.parametrize(
-    'options', [{'period': 0.0}, {'period': -1.0}, {'period': 0.01, 'stale_periods': 0.0}]
+    'options', [{'period': 0.0}, {'period': -1.0}, {'period': 0.01, 'stale_after': 0.0}]
 )
 def test_monitor_refuses_bad_options(options: dict) -> None:
     with pytest.raises(RideError, match='must be positive'):
         SafetyMonitor(EAGER_2016, **options)
-
-
-def test_monitor_starts_a_new_run_when_stamps_go_back() -> None:
-    monitor = SafetyMonitor(EAGER_2016, period=PERIOD, restart_after=1.0)
-    for k in range(300):
-        monitor.update(k * PERIOD, np.array([0.0, 0.0, 5.7]))  # 3 s beyond the envelope
-    assert monitor.status.violated_seconds[2] > 0
-    assert monitor.runs == 1
-    status = monitor.update(0.0, REST)  # the ride started again
-    assert monitor.runs == 2
-    assert status.level is Level.OK
-    assert status.samples == 1
-    assert status.violated_seconds.sum() == 0
-    assert monitor.update(0.5 * PERIOD, REST).level is Level.ERROR  # a small step back: rejected
 
 
 @pytest.mark.parametrize('stamp', [np.nan, np.inf])
@@ -100,8 +86,3 @@ def test_monitor_rejects_a_stamp_that_is_not_a_time(stamp: float) -> None:
     assert status.level is Level.ERROR
     assert status.rejected == 1
     assert monitor.update(0.0, REST).level is Level.OK  # the stream goes on afterwards
-
-
-def test_monitor_refuses_a_bad_restart_limit() -> None:
-    with pytest.raises(RideError, match='restart_after'):
-        SafetyMonitor(EAGER_2016, period=PERIOD, restart_after=-1.0)
