@@ -37,26 +37,26 @@ CUSTOM_RUN := $(DATA)/custom/SideStep_Processed
 
 demo: setup
 	mkdir -p $(DEMO_DIR)
-	$(PY) launch_scripts/replay_c3d.py --c3d $(DATA)/custom/ChgtDirection04.c3d --rate 0 \
+	$(PY) -m kinestream.launch.replay_c3d --c3d $(DATA)/custom/ChgtDirection04.c3d --rate 0 \
 		--record $(DEMO_DIR)/ChgtDirection04_$$(date +%Y%m%d_%H%M%S) --summary
-	$(PY) launch_scripts/gait_pipeline.py --model $(WALK)/OutputReference/subject01_simbody.osim \
+	$(PY) -m kinestream.launch.gait_pipeline --model $(WALK)/OutputReference/subject01_simbody.osim \
 		--coordinates $(WALK)/subject01_walk1_ik.mot --grf $(WALK)/subject01_walk1_grf.mot \
 		--loads $(WALK)/subject01_walk1_grf.xml --rate 0 \
 		--record $(DEMO_DIR)/subject01_walk1_id_$$(date +%Y%m%d_%H%M%S) --summary \
 		--compare $(DATA)/opensim/opensim_run_inverse_dynamics.sto
-	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) launch_scripts/gait_pipeline.py \
+	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) -m kinestream.launch.gait_pipeline \
 		--c3d $(DATA)/custom/ChgtDirection04.c3d --model $(CUSTOM_RUN)/BiomechanicalModel.mat \
 		--plates 1=LFoot,2=RFoot --rate 0 --muscles polynomial --p 3 \
 		--record $(DEMO_DIR)/ChgtDirection04_custom_$$stamp \
 		--report $(DEMO_DIR)/ChgtDirection04_custom_$$stamp.png \
 		--custom-results $(CUSTOM_RUN)/ChgtDirection04
-	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) launch_scripts/gait_pipeline.py \
+	stamp=$$(date +%Y%m%d_%H%M%S) && $(PY) -m kinestream.launch.gait_pipeline \
 		--c3d $(DATA)/custom/ChgtDirection04.c3d --tables $(DATA)/custom --model custom \
 		--height 1.78 --mass 80 --plates 1=LFoot,2=RFoot --rate 0 \
 		--muscles music --density 3,3 --record $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp \
 		--report $(DEMO_DIR)/ChgtDirection04_muscles_$$stamp.png \
 		--custom-results $(CUSTOM_RUN)/ChgtDirection04
-	$(PY) launch_scripts/ride.py --ride $(DATA)/winx/winx_ride.json --duration 30 --rate 0 \
+	$(PY) -m kinestream.launch.ride --ride $(DATA)/winx/winx_ride.json --duration 30 --rate 0 \
 		--record $(DEMO_DIR)/winx_$$(date +%Y%m%d_%H%M%S) --summary
 
 # the dashboard's test drives Debian's chromium, headless
@@ -90,15 +90,10 @@ bench: setup
 	$(PY) bench/custom.py
 
 lint: setup
-	$(VENV)/bin/ruff check core nodes launch_scripts tests bench msgs kinestream
-	$(VENV)/bin/ruff format --check core nodes launch_scripts tests bench msgs kinestream
-	# mypy sees the installed package layout through a tree of links (the editable install maps it)
-	rm -rf build/mypy && mkdir -p build/mypy/kinestream
-	cp kinestream/__init__.py build/mypy/kinestream/
-	ln -s $(CURDIR)/core build/mypy/kinestream/core
-	ln -s $(CURDIR)/nodes build/mypy/kinestream/nodes
-	ln -s $(CURDIR)/launch_scripts build/mypy/kinestream/launch
-	cd build/mypy && $(abspath $(VENV))/bin/mypy --strict --ignore-missing-imports -p kinestream
+	$(VENV)/bin/ruff check core nodes launch_scripts tests bench tools msgs kinestream
+	$(VENV)/bin/ruff format --check core nodes launch_scripts tests bench tools msgs kinestream
+	# mypy on the package by its installed module names, from the folders themselves
+	$(PY) tools/typecheck.py
 
 clean:
 	rm -rf build $(VENV) $(VENV)-opensim out

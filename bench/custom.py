@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.io
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.custom_tool import (
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.gait.custom_tool import (
     CustomKinematics,
     CustomSettings,
     custom_derivatives,
@@ -37,7 +37,7 @@ from kinestream.core.custom_tool import (
     leg_torques,
     read_custom_settings,
 )
-from kinestream.core.dynamics import BodyLoad, inverse_dynamics
+from kinestream.core.gait.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.model.custom_mat import (
     CustomModel,
     from_custom_rows,
@@ -46,11 +46,11 @@ from kinestream.core.model.custom_mat import (
 )
 from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.core.model.multibody import Multibody, build_multibody
-from kinestream.core.muscles import MusclePaths
-from kinestream.core.recruitment import OVERFLOW, Polynomial, StaticOptimization
+from kinestream.core.muscles.paths import MusclePaths
+from kinestream.core.muscles.recruitment import OVERFLOW, Polynomial, StaticOptimization
 
 if TYPE_CHECKING:
-    from kinestream.core.capture import Capture
+    from kinestream.core.capture.records import Capture
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data')) / 'custom'
@@ -70,7 +70,7 @@ def customs_forces(results: object, which: str, solid: int) -> np.ndarray:
 
 
 def geometry(model: CustomModel, multibody: Multibody, q: np.ndarray) -> None:
-    from kinestream.core.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
 
     experimental = load('ExperimentalData')
     ik_results = load('InverseKinematicsResults')

@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from kinestream.core.dynamics import inverse_dynamics
-from kinestream.core.id_tool import run_inverse_dynamics, smoothed_trajectory
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.capture.opensim_files import read_table, read_trc
+from kinestream.core.gait.dynamics import inverse_dynamics
+from kinestream.core.gait.id_tool import run_inverse_dynamics, smoothed_trajectory
+from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.external_loads import body_loads, read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table, read_trc
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data')) / 'opensim'

@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 from inverse_dynamics import OPENSIM_PYTHON, opensim_run
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.id_tool import coordinates_from_table, in_range
-from kinestream.core.kinematics import stream_inverse_kinematics
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.opensim_files import read_table, read_trc
+from kinestream.core.gait.id_tool import coordinates_from_table, in_range
+from kinestream.core.gait.kinematics import stream_inverse_kinematics
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table, read_trc
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get('KINESTREAM_DATA', ROOT.parent / 'shared' / 'data'))

@@ -25,19 +25,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from static_optimization import so_trial
 
-from kinestream.core.music import Music, build_database
-from kinestream.core.recruitment import MinMax, Polynomial, StaticOptimization
-from kinestream.core.so_tool import run_static_optimization
+from kinestream.core.muscles.music import Music, build_database
+from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.so_tool import run_static_optimization
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from kinestream.core.capture.opensim_files import Table
     from kinestream.core.model.actuators import Actuator
     from kinestream.core.model.external_loads import ExternalLoads
-    from kinestream.core.muscles import MusclePaths
-    from kinestream.core.opensim_files import Table
-    from kinestream.core.recruitment import Criterion
-    from kinestream.core.so_tool import TrialRecruitment
+    from kinestream.core.muscles.paths import MusclePaths
+    from kinestream.core.muscles.recruitment import Criterion
+    from kinestream.core.muscles.so_tool import TrialRecruitment
 
 DENSITIES = ((3, 3), (4, 4), (6, 6), (8, 8))
 # min/max node problems are linear programmes (~4 ms each): (6,6) would take ~15 min to build

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.bag.reader import bag_info, read_messages
-from kinestream.core.c3d import read_c3d
+from kinestream.core.capture.c3d import read_c3d
 from kinestream.launch.processes import NodeProcesses
 
 ROOT = Path(__file__).parents[1]
@@ -35,8 +35,8 @@ BARE_PUBLISHER = """
 import sys, time
 import rclpy
 from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
-from kinestream.core.c3d import read_c3d
-from kinestream.core import mocap_messages as m
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture import messages as m
 from kinestream_msgs.msg import MarkerFrame, ForcePlateFrame, AnalogFrame
 from visualization_msgs.msg import MarkerArray
 capture = read_c3d(sys.argv[1]); repeat = int(sys.argv[2])

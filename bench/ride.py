@@ -34,8 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import read_messages
-from kinestream.core.cdr import deserialize
 from kinestream.core.ride.dynamics import Stabilisation, inverse_dynamics, simulate
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.fitness import envelope_fitness, source_fitness

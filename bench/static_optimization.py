@@ -15,19 +15,19 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from inverse_dynamics import DATA, opensim_run
 
+from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.muscles import MusclePaths, read_muscles
-from kinestream.core.opensim_files import read_table
-from kinestream.core.recruitment import MinMax, Polynomial, StaticOptimization
-from kinestream.core.so_tool import run_static_optimization
+from kinestream.core.muscles.paths import MusclePaths, read_muscles
+from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.so_tool import run_static_optimization
 
 if TYPE_CHECKING:
+    from kinestream.core.capture.opensim_files import Table
     from kinestream.core.model.actuators import Actuator
     from kinestream.core.model.external_loads import ExternalLoads
-    from kinestream.core.opensim_files import Table
 
 FOLDER = DATA / 'gait2392_so'
 PASSES = 3  # the trial solved this many times in a row; the fastest pass counts

@@ -288,9 +288,9 @@ def ride_optimise(argv: list[str]) -> int:
 def music_build(argv: list[str]) -> int:
     """``kinestream music-build``: a MusIC database into the cache, on every core."""
     from kinestream.core.model.loading import CUSTOM, muscle_physiology  # noqa: PLC0415
-    from kinestream.core.music import DEFAULT_DENSITY, build_database, densities  # noqa: PLC0415
-    from kinestream.core.recruitment import Polynomial  # noqa: PLC0415
-    from kinestream.core.so_tool import load_static_optimization  # noqa: PLC0415
+    from kinestream.core.muscles.music import DEFAULT_DENSITY, build_database, densities  # noqa: PLC0415
+    from kinestream.core.muscles.recruitment import Polynomial  # noqa: PLC0415
+    from kinestream.core.muscles.so_tool import load_static_optimization  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(prog='kinestream music-build', description=__doc__)
     parser.add_argument(
@@ -326,7 +326,7 @@ def music_build(argv: list[str]) -> int:
 
 def info(argv: list[str]) -> int:
     """``kinestream info``: what a capture, a table or a bag holds."""
-    from kinestream.core.info import describe  # noqa: PLC0415
+    from kinestream.core.reports.info import describe  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(prog='kinestream info', description=info.__doc__)
     parser.add_argument('files', nargs='+', help='.c3d, .trc, .mot, .sto files or bag directories')
@@ -338,7 +338,7 @@ def info(argv: list[str]) -> int:
 
 def export(argv: list[str]) -> int:
     """``kinestream export``: a recorded topic to an OpenSim .mot/.sto table or to CSV."""
-    from kinestream.core.export import export_topic  # noqa: PLC0415
+    from kinestream.core.reports.export import export_topic  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(prog='kinestream export', description=export.__doc__)
     parser.add_argument('bag', type=Path, help='the recording')

@@ -52,14 +52,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import header_seconds, read_decoded, read_messages
-from kinestream.core.c3d import read_c3d
-from kinestream.core.calibration import calibrate_scaled
-from kinestream.core.cdr import deserialize
-from kinestream.core.custom_tool import compare_to_custom
-from kinestream.core.emg import emg_channels
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.errors import KinestreamError
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.custom_tool import compare_to_custom
+from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.plates import parse_assignment
+from kinestream.core.model.calibration import calibrate_scaled
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
 from kinestream.core.model.custom_mat import is_custom_model, read_custom_model
 from kinestream.core.model.loading import (
@@ -71,11 +72,10 @@ from kinestream.core.model.loading import (
     save_calibration,
 )
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.music import DEFAULT_DENSITY, build_database, densities
-from kinestream.core.opensim_files import read_table
-from kinestream.core.plates import parse_assignment
-from kinestream.core.recruitment import Polynomial
-from kinestream.core.so_tool import load_static_optimization
+from kinestream.core.muscles.emg import emg_channels
+from kinestream.core.muscles.music import DEFAULT_DENSITY, build_database, densities
+from kinestream.core.muscles.recruitment import Polynomial
+from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.launch.muscle_report import report
 from kinestream.launch.processes import (
     Wiring,

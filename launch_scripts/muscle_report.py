@@ -23,12 +23,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.custom_tool import read_custom_muscle_results
-from kinestream.core.emg import emg_envelopes, match_channels
+from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.errors import KinestreamError
+from kinestream.core.gait.custom_tool import read_custom_muscle_results
 from kinestream.core.model.loading import CUSTOM, load_paths
-from kinestream.core.report import (
+from kinestream.core.muscles.emg import emg_envelopes, match_channels
+from kinestream.core.reports.muscle_forces import (
     SIDE_NAMES,
     muscle_groups,
     read_muscle_forces,
@@ -37,8 +37,8 @@ from kinestream.core.report import (
 )
 
 if TYPE_CHECKING:
-    from kinestream.core.muscles import MusclePaths
-    from kinestream.core.report import EmgComparison
+    from kinestream.core.muscles.paths import MusclePaths
+    from kinestream.core.reports.muscle_forces import EmgComparison
 
 DATA = Path(__file__).resolve().parents[1].parent / 'shared' / 'data'
 

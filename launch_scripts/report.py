@@ -21,7 +21,7 @@ from pathlib import Path
 
 from kinestream.core.bag.reader import bag_info
 from kinestream.core.errors import KinestreamError
-from kinestream.core.session_report import Section, write_session_report
+from kinestream.core.reports.session import Section, write_session_report
 from kinestream.launch.muscle_report import (
     add_model_arguments,
     model_paths,

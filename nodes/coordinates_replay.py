@@ -27,10 +27,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from kinestream.core.capture import Capture, Markers
+from kinestream.core.capture.messages import force_plate_frame
+from kinestream.core.capture.opensim_files import grf_force_plates, read_table
+from kinestream.core.capture.records import Capture, Markers
 from kinestream.core.errors import KinestreamError
-from kinestream.core.id_tool import smoothed_trajectory
-from kinestream.core.mocap_messages import force_plate_frame
+from kinestream.core.gait.id_tool import smoothed_trajectory
 from kinestream.core.model.external_loads import (
     external_force_plates,
     load_samples,
@@ -38,7 +39,6 @@ from kinestream.core.model.external_loads import (
 )
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import grf_force_plates, read_table
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.streamer import (
     Streamer,

@@ -3,7 +3,7 @@
 Subscribes ``mocap/analogs`` (kinestream_msgs/AnalogFrame) and publishes
 ``emg/envelopes`` (the same message type, one per analog frame, every
 sub-sample): for each EMG channel the causal band-pass, rectification and
-low-pass of :class:`kinestream.core.emg.LiveEnvelope`, normalised by its peak
+low-pass of :class:`kinestream.core.muscles.emg.LiveEnvelope`, normalised by its peak
 so far (unit ``1``), to watch beside the predicted activations. The offline
 report computes the zero-phase envelopes instead.
 
@@ -22,8 +22,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from kinestream.core.emg import LiveEnvelope, emg_channels
 from kinestream.core.errors import KinestreamError
+from kinestream.core.muscles.emg import LiveEnvelope, emg_channels
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats
 from kinestream.nodes.spin import run_node

@@ -56,15 +56,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from kinestream.core.dynamics import inverse_dynamics
 from kinestream.core.errors import KinestreamError
-from kinestream.core.model.external_loads import (
-    applied_loads,
-    column_group,
-    read_external_loads,
-)
-from kinestream.core.model.multibody import build_multibody
-from kinestream.core.plates import (
+from kinestream.core.gait.dynamics import inverse_dynamics
+from kinestream.core.gait.plates import (
     PlateSamples,
     assign_by_proximity,
     external_force,
@@ -72,6 +66,12 @@ from kinestream.core.plates import (
     plate_force,
     reference_point,
 )
+from kinestream.core.model.external_loads import (
+    applied_loads,
+    column_group,
+    read_external_loads,
+)
+from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, joint_state, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
@@ -79,7 +79,7 @@ from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
 if TYPE_CHECKING:
-    from kinestream.core.dynamics import BodyLoad
+    from kinestream.core.gait.dynamics import BodyLoad
     from kinestream.core.model.external_loads import ExternalForce, LoadSamples
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)

@@ -1,8 +1,8 @@
 """Inverse kinematics node: marker frames in, coordinates with velocities and accelerations out.
 
 Subscribes ``mocap/markers`` (kinestream_msgs/MarkerFrame); the frames go
-through :class:`kinestream.core.kinematics.StreamingInverseKinematics`, as
-:func:`kinestream.core.kinematics.stream_inverse_kinematics` runs a capture
+through :class:`kinestream.core.gait.kinematics.StreamingInverseKinematics`, as
+:func:`kinestream.core.gait.kinematics.stream_inverse_kinematics` runs a capture
 offline (frame for frame the same): the first frame solved to convergence from
 several starts, the next ones warm-started from the previous, occluded markers
 dropped. Velocities and accelerations come from a causal Savitzky-Golay window
@@ -38,7 +38,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.kinematics import InverseKinematics, StreamingInverseKinematics
+from kinestream.core.gait.kinematics import InverseKinematics, StreamingInverseKinematics
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate

@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from kinestream.core.timeline import sec_nanosec
+from kinestream.core.capture.timeline import sec_nanosec
 from kinestream_msgs.msg import JointKinematics
 
 if TYPE_CHECKING:

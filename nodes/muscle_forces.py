@@ -4,7 +4,7 @@ Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
 and ``dynamics/joint_torques`` (sensor_msgs/JointState efforts); the two are
 paired by stamp, in the order they come (a replay that loops or seeks back
 repeats stamps: each pass pairs with its own), and each pair is recruited by
-static optimisation (:class:`kinestream.core.recruitment.StaticOptimization`). Publishes
+static optimisation (:class:`kinestream.core.muscles.recruitment.StaticOptimization`). Publishes
 ``muscles/forces`` (kinestream_msgs/MuscleForces): forces, activations,
 actuator use, overflow, solver status and solve time, with running counts
 of late frames (a solution slower than the time between frames) and dropped
@@ -19,7 +19,7 @@ residual on each coordinate of the joint to ground), ``method`` (``polynomial`` 
 ``p``, or ``minmax``), ``physiology`` (scale the maximal isometric forces by
 the rigid-tendon force-length-velocity curves; CusToM's muscles have none),
 ``wait_for_subscribers``, ``wait_nodes`` and ``wait_timeout`` (:mod:`kinestream.nodes.gate`).
-``method`` ``music`` recruits by MusIC (:mod:`kinestream.core.music`) with
+``method`` ``music`` recruits by MusIC (:mod:`kinestream.core.muscles.music`) with
 ``k1``, ``k2`` (database density) standing in for the polynomial criterion
 of ``p``; its database is built at start-up on ``music_workers`` processes
 (0: every core) unless ``music_cache`` (default: the user's cache directory)
@@ -38,11 +38,11 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core.capture.timeline import to_ns
 from kinestream.core.errors import KinestreamError
-from kinestream.core.music import DEFAULT_DENSITY, Music, build_database
-from kinestream.core.recruitment import MinMax, Polynomial, StaticOptimization
-from kinestream.core.so_tool import load_static_optimization
-from kinestream.core.timeline import to_ns
+from kinestream.core.muscles.music import DEFAULT_DENSITY, Music, build_database
+from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats, header, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import model_settings
@@ -50,7 +50,7 @@ from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MuscleForces
 
 if TYPE_CHECKING:
-    from kinestream.core.recruitment import Solution
+    from kinestream.core.muscles.recruitment import Solution
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 OUTPUT_QOS = QoSProfile(

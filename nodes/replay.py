@@ -27,9 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 from visualization_msgs.msg import MarkerArray
 
-from kinestream.core.capture_files import read_capture
-from kinestream.core.errors import KinestreamError
-from kinestream.core.mocap_messages import (
+from kinestream.core.capture.files import read_capture
+from kinestream.core.capture.messages import (
     analog_frame,
     capture_event,
     event_frames,
@@ -39,6 +38,7 @@ from kinestream.core.mocap_messages import (
     rotation_frame,
     view_stride,
 )
+from kinestream.core.errors import KinestreamError
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
@@ -59,7 +59,7 @@ if TYPE_CHECKING:
 
     from rclpy.publisher import Publisher
 
-    from kinestream.core.capture import Capture
+    from kinestream.core.capture.records import Capture
 
 
 class CaptureReplay(StreamingNode):

@@ -3,7 +3,7 @@
 Subscribes ``kinematics/joint_states`` (sensor_msgs/JointState, the model's
 coordinates) and publishes ``kinematics/skeleton``
 (visualization_msgs/MarkerArray: a line from each body's origin to its parent
-body's, and a sphere at each; :mod:`kinestream.core.skeleton`) at most
+body's, and a sphere at each; :mod:`kinestream.core.model.skeleton`) at most
 ``viz_rate`` times a second of the capture's timeline.
 
 Parameters: the model (``model``: .osim, or ``custom`` with ``custom_tables``,
@@ -23,9 +23,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from kinestream.core.mocap_messages import skeleton_view
+from kinestream.core.capture.messages import skeleton_view
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.skeleton import skeleton_lines, skeleton_pairs
+from kinestream.core.model.skeleton import skeleton_lines, skeleton_pairs
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model

@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from kinestream.core.timeline import Schedule, sec_nanosec
+from kinestream.core.capture.timeline import Schedule, sec_nanosec
 from kinestream.nodes.gate import WAIT_NODES, parse_wait_nodes, published_only, unready
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ReplayStatus

@@ -61,9 +61,9 @@ def csv_table(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def run_script(script: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
-    """Run ``launch_scripts/<script>`` as a user does; its exit code and output."""
+    """Run ``launch_scripts/<script>`` as a user does (``python -m kinestream.launch.X``)."""
     return subprocess.run(
-        [sys.executable, str(Path(__file__).parents[1] / 'launch_scripts' / script), *args],
+        [sys.executable, '-m', f'kinestream.launch.{Path(script).stem}', *args],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -55,7 +55,7 @@ from kinestream.core.model.osim import (
     OsimModel,
     TransformAxis,
 )
-from kinestream.core.muscles import Muscle, PathPoint
+from kinestream.core.muscles.paths import Muscle, PathPoint
 
 if TYPE_CHECKING:
     import numpy.typing as npt

@@ -32,11 +32,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.interpolate import CubicSpline
 
-from kinestream.core.capture import ForcePlate, ForcePlates, windowed_sampling
-from kinestream.core.dynamics import BodyLoad
+from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.capture.records import ForcePlate, ForcePlates, windowed_sampling
 from kinestream.core.errors import ModelError
+from kinestream.core.gait.dynamics import BodyLoad
 from kinestream.core.model.osim import GROUND, parse_xml
-from kinestream.core.opensim_files import read_table
 
 if TYPE_CHECKING:
     import xml.etree.ElementTree as ET
@@ -44,8 +44,8 @@ if TYPE_CHECKING:
 
     import numpy.typing as npt
 
+    from kinestream.core.capture.opensim_files import Table
     from kinestream.core.model.multibody import Multibody
-    from kinestream.core.opensim_files import Table
 
     FloatArray = npt.NDArray[np.float64]
     BoolArray = npt.NDArray[np.bool_]
@@ -379,7 +379,7 @@ def column_group(force: ExternalForce) -> str | None:
     A table streamed without its ExternalLoads file has a plate per
     ``<prefix>force_v*``, ``<prefix>force_p*``, ``<prefix>torque_*`` group,
     named ``<prefix>`` without its trailing ``_`` (``ground`` for an empty one,
-    :func:`~kinestream.core.opensim_files.grf_force_plates`): it carries this
+    :func:`~kinestream.core.capture.opensim_files.grf_force_plates`): it carries this
     force exactly when all three identifiers are that group's. None otherwise
     (foot_floor_loads.xml's right foot takes another group's torque).
     """
@@ -401,7 +401,7 @@ def external_force_plates(
     Each plate is named after its force and carries its force, point (as the
     centre of pressure; NaN when the force names none) and torque (as the free
     moment), in the frames the ExternalForce names, with the samples each
-    point frame needs (:func:`~kinestream.core.capture.windowed_sampling`).
+    point frame needs (:func:`~kinestream.core.capture.records.windowed_sampling`).
     ``moment`` is the moment about the ground origin, p x F + T, when the force
     has a point and both are expressed in ground, else NaN. ``source``: the
     ExternalLoads file, for the errors.

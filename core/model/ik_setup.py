@@ -12,7 +12,7 @@ MarkersReference give them these meanings, which :meth:`IKSetup.marker_weights`,
   (weight 0); with none, every marker is tracked with weight 1 (the
   MarkersReference default); a task naming a marker the model lacks is ignored;
 * a coordinate task adds ``weight (q - value)^2`` to the cost, against the
-  markers' weighted mean squared distance (see :mod:`kinestream.core.kinematics`);
+  markers' weighted mean squared distance (see :mod:`kinestream.core.gait.kinematics`);
   its value is the coordinate's default value in the model for
   ``default_value``, the task's ``value`` as it is (rad or m) for
   ``manual_value``; ``from_file`` (values from ``coordinate_file``) is read but
@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from kinestream.core.errors import ModelError
-from kinestream.core.kinematics import CoordinateTask, InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import CoordinateTask, InverseKinematics, ModelMarker
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import XmlReader, parse_xml
 

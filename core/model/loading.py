@@ -21,13 +21,13 @@ from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.custom_mat import is_custom_model, read_custom_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import Marker, read_osim
-from kinestream.core.muscles import MusclePaths, custom_leg_muscles, read_muscles
+from kinestream.core.muscles.paths import MusclePaths, custom_leg_muscles, read_muscles
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from kinestream.core.model.osim import OsimModel
-    from kinestream.core.muscles import Muscle
+    from kinestream.core.muscles.paths import Muscle
 
 CUSTOM = 'custom'
 

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import header_seconds, read_messages
-from kinestream.core.cdr import deserialize
 from kinestream.core.errors import BagError
 from kinestream.core.ride.mechanism import COORDINATES, DRIVEN_INDEX
 

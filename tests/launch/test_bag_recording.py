@@ -22,9 +22,9 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from kinestream.core.bag.reader import bag_info
-from kinestream.core.c3d import read_c3d
-from kinestream.core.mocap_messages import marker_frame, markers_view
-from kinestream.core.timeline import to_ns
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.messages import marker_frame, markers_view
+from kinestream.core.capture.timeline import to_ns
 from kinestream.nodes.recorder import Recorder
 from kinestream_msgs.msg import MarkerFrame
 

@@ -12,7 +12,7 @@ import pytest
 from conftest import Spinner, wait_for
 
 from kinestream.core.bag.reader import read_decoded
-from kinestream.core.opensim_files import read_table
+from kinestream.core.capture.opensim_files import read_table
 
 ROOT = Path(__file__).parents[2]
 OPENSIM = ROOT / '.venv-opensim' / 'bin' / 'python'

@@ -10,15 +10,15 @@ import pytest
 from conftest import run_script as launch
 
 from kinestream.core.bag.reader import read_decoded
-from kinestream.core.c3d import read_c3d
-from kinestream.core.capture_tool import run_capture_dynamics
-from kinestream.core.custom_tool import (
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.gait.capture_tool import run_capture_dynamics
+from kinestream.core.gait.custom_tool import (
     custom_kinematics,
     custom_plate_loads,
     leg_coordinates,
     read_custom_settings,
 )
-from kinestream.core.dynamics import inverse_dynamics
+from kinestream.core.gait.dynamics import inverse_dynamics
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.custom_mat import read_custom_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics

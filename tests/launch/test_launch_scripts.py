@@ -150,7 +150,7 @@ def test_recorder_killed_keeps_what_it_flushed(tmp_path: Path, data: Path) -> No
     for message in read_messages(bag):
         frames[message.topic].append(message.log_time)
     # each topic is a gapless run from the first frame: nothing lost before the last chunk
-    from kinestream.core.c3d import read_c3d  # noqa: PLC0415
+    from kinestream.core.capture.c3d import read_c3d  # noqa: PLC0415
 
     times = read_c3d(data / 'custom' / 'Record_12.c3d').frame_times
     markers = frames['/mocap/markers']
@@ -162,7 +162,8 @@ def test_replay_c3d_ctrl_c_stops_every_node_and_closes_the_bag(tmp_path: Path, d
     launcher = subprocess.Popen(
         [
             sys.executable,
-            str(ROOT / 'launch_scripts' / 'replay_c3d.py'),
+            '-m',
+            'kinestream.launch.replay_c3d',
             '--c3d',
             str(data / 'custom' / 'Record_12.c3d'),
             '--rate',
@@ -245,11 +246,11 @@ def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> N
     from rosbags.highlevel import AnyReader  # noqa: PLC0415
     from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 
-    from kinestream.core.filtering import CausalDifferentiator  # noqa: PLC0415
-    from kinestream.core.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.capture.opensim_files import read_trc  # noqa: PLC0415
+    from kinestream.core.gait.filtering import CausalDifferentiator  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
     from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
     from kinestream.core.model.osim import read_osim  # noqa: PLC0415
-    from kinestream.core.opensim_files import read_trc  # noqa: PLC0415
 
     folder = data / 'opensim' / 'gait2392_id'
     model = folder / 'OutputReference' / 'subject01_simbody.osim'

@@ -14,11 +14,11 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from kinestream.core.id_tool import run_inverse_dynamics
+from kinestream.core.capture.opensim_files import read_table, read_trc
+from kinestream.core.gait.id_tool import run_inverse_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table, read_trc
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -100,7 +100,7 @@ def ride(tmp_path: Path, *args: str) -> subprocess.Popen[str]:
     """launch_scripts/ride.py at rate 1 along a profile within the envelope."""
     params = tmp_path / 'gentle.json'
     params.write_text(json.dumps(GENTLE))
-    command = [sys.executable, str(ROOT / 'launch_scripts' / 'ride.py'), '--params', str(params)]
+    command = [sys.executable, '-m', 'kinestream.launch.ride', '--params', str(params)]
     return subprocess.Popen(
         [*command, '--rate', '1', *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )

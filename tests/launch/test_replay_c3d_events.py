@@ -10,7 +10,7 @@ from conftest import run_script as launch
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from kinestream.core.c3d import read_c3d
+from kinestream.core.capture.c3d import read_c3d
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -8,7 +8,6 @@ import socket
 import struct
 import sys
 import time
-from pathlib import Path
 from subprocess import PIPE, Popen
 from typing import TYPE_CHECKING
 
@@ -19,12 +18,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from websockets.sync.client import connect
 
-from kinestream.core.cdr import deserialize
+from kinestream.core.bag.cdr import deserialize
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.parameters import STANDARD_GRAVITY
 
 if TYPE_CHECKING:
     import subprocess
+    from pathlib import Path
 
 
 def ride(data: Path, *args: str, record: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -161,10 +161,18 @@ def test_ride_live_in_foxglove(data: Path) -> None:
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
         port = probe.getsockname()[1]
-    script = Path(__file__).parents[2] / 'launch_scripts' / 'ride.py'
     ride_file = str(data / 'winx' / 'winx_ride.json')
     process = Popen(
-        [sys.executable, str(script), '--ride', ride_file, '--loop', '--foxglove', str(port)],
+        [
+            sys.executable,
+            '-m',
+            'kinestream.launch.ride',
+            '--ride',
+            ride_file,
+            '--loop',
+            '--foxglove',
+            str(port),
+        ],
         stdout=PIPE,
         stderr=PIPE,
         text=True,

@@ -39,7 +39,7 @@ def ride(tmp_path: Path, *args: str) -> subprocess.Popen[str]:
     """launch_scripts/ride.py along a profile within the envelope."""
     params = tmp_path / 'gentle.json'
     params.write_text(json.dumps(GENTLE))
-    command = [sys.executable, str(ROOT / 'launch_scripts' / 'ride.py'), '--params', str(params)]
+    command = [sys.executable, '-m', 'kinestream.launch.ride', '--params', str(params)]
     return subprocess.Popen(
         [*command, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )

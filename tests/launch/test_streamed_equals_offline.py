@@ -14,14 +14,14 @@ import numpy as np
 from conftest import run_script as launch
 
 from kinestream.core.bag.reader import read_decoded
-from kinestream.core.c3d import read_c3d
-from kinestream.core.capture_tool import run_capture_dynamics
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.gait.capture_tool import run_capture_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.core.model.loading import load_model
-from kinestream.core.opensim_files import read_table
-from kinestream.core.recruitment import Polynomial
-from kinestream.core.so_tool import load_static_optimization, run_static_optimization
+from kinestream.core.muscles.recruitment import Polynomial
+from kinestream.core.muscles.so_tool import load_static_optimization, run_static_optimization
 
 if TYPE_CHECKING:
     from pathlib import Path

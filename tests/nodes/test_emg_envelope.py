@@ -10,8 +10,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.emg import LiveEnvelope, emg_channels
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.muscles.emg import LiveEnvelope, emg_channels
 from kinestream.nodes.emg_envelope import EmgEnvelopeNode
 from kinestream.nodes.replay import CaptureReplay
 from kinestream_msgs.msg import AnalogFrame

@@ -13,7 +13,7 @@ from conftest import Spinner, wait_for
 from rclpy.parameter import Parameter
 from websockets.sync.client import connect
 
-from kinestream.core.cdr import deserialize
+from kinestream.core.bag.cdr import deserialize
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.foxglove_bridge import FoxgloveBridge
 from kinestream.nodes.ride_replay import RideReplay

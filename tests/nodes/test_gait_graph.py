@@ -11,9 +11,9 @@ from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from kinestream.core.id_tool import run_inverse_dynamics
+from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.gait.id_tool import run_inverse_dynamics
 from kinestream.core.model.external_loads import read_external_loads
-from kinestream.core.opensim_files import read_table
 from kinestream.nodes.coordinates_replay import CoordinateReplay
 from kinestream.nodes.inverse_dynamics import InverseDynamicsNode
 from kinestream.nodes.recorder import Recorder

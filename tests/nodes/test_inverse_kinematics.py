@@ -12,13 +12,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from kinestream.core.c3d import read_c3d
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.opensim_files import read_trc
 from kinestream.core.errors import ModelError
-from kinestream.core.kinematics import stream_inverse_kinematics
+from kinestream.core.gait.kinematics import stream_inverse_kinematics
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_trc
 from kinestream.nodes.inverse_kinematics import InverseKinematicsNode
 from kinestream.nodes.joint_messages import floats, header
 from kinestream_msgs.msg import JointKinematics, MarkerFrame
@@ -26,7 +26,7 @@ from kinestream_msgs.msg import JointKinematics, MarkerFrame
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from kinestream.core.kinematics import StreamedKinematics
+    from kinestream.core.gait.kinematics import StreamedKinematics
 
 TIMEOUT = 60.0
 WINDOW = 9

@@ -13,15 +13,15 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.muscles import MusclePaths, read_muscles
-from kinestream.core.music import Music, build_database
-from kinestream.core.opensim_files import read_table
-from kinestream.core.recruitment import INVALID, SOLVED, StaticOptimization
-from kinestream.core.so_tool import run_static_optimization
+from kinestream.core.muscles.music import Music, build_database
+from kinestream.core.muscles.paths import MusclePaths, read_muscles
+from kinestream.core.muscles.recruitment import INVALID, SOLVED, StaticOptimization
+from kinestream.core.muscles.so_tool import run_static_optimization
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.muscle_forces import MuscleForcesNode
 from kinestream_msgs.msg import JointKinematics, MuscleForces

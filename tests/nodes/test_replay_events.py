@@ -13,8 +13,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.mocap_messages import event_frames
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.messages import event_frames
 from kinestream.nodes.recorder import Recorder
 from kinestream.nodes.replay import CaptureReplay
 from kinestream_msgs.msg import CaptureEvent, MarkerFrame

@@ -17,7 +17,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from kinestream.core.opensim_files import read_table, read_trc
+from kinestream.core.capture.opensim_files import read_table, read_trc
 from kinestream.nodes.coordinates_replay import CoordinateReplay
 from kinestream.nodes.inverse_dynamics import InverseDynamicsNode
 from kinestream.nodes.inverse_kinematics import InverseKinematicsNode

@@ -12,8 +12,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from kinestream.core.opensim_files import read_table
-from kinestream.core.skeleton import skeleton_lines
+from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.model.skeleton import skeleton_lines
 from kinestream.nodes.joint_messages import joint_state
 from kinestream.nodes.skeleton import SkeletonNode
 

@@ -22,11 +22,11 @@ from kinestream.core.bag.recover import main as reindex
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
 from kinestream.core.bag.writer import BagWriter
-from kinestream.core.c3d import read_c3d
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.capture.messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
+from kinestream.core.capture.timeline import to_ns
 from kinestream.core.errors import BagError
-from kinestream.core.info import describe
-from kinestream.core.mocap_messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
-from kinestream.core.timeline import to_ns
+from kinestream.core.reports.info import describe
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -142,10 +142,10 @@ def test_bag_split_by_duration(tmp_path: Path, capture) -> None:
 WRITE_AND_DIE = """
 import os, signal, sys
 from pathlib import Path
-from kinestream.core.c3d import read_c3d
+from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.bag.topics import TopicInfo
 from kinestream.core.bag.writer import BagWriter
-from kinestream.core.mocap_messages import MARKER_FRAME, marker_frame
+from kinestream.core.capture.messages import MARKER_FRAME, marker_frame
 capture = read_c3d(sys.argv[1])
 writer = BagWriter(Path(sys.argv[2]), chunk_size=16_000)
 writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME))

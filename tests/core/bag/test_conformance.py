@@ -24,7 +24,7 @@ from conftest import DATA
 from kinestream.core.bag.reader import bag_info, read_decoded, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.core.errors import BagError
-from kinestream.core.info import describe
+from kinestream.core.reports.info import describe
 
 if TYPE_CHECKING:
     from pathlib import Path

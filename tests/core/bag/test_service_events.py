@@ -18,8 +18,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from kinestream.core.bag.reader import bag_info, read_decoded
 from kinestream.core.bag.recover import recover
 from kinestream.core.errors import BagError
-from kinestream.core.export import export_topic
-from kinestream.core.info import describe
+from kinestream.core.reports.export import export_topic
+from kinestream.core.reports.info import describe
 
 BAG = Path(__file__).parent / 'rosbag2' / 'bag_with_topics_and_service_events'
 MCAP = BAG / 'bag_with_topics_and_service_events.mcap'

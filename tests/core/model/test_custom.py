@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from kinestream.core.c3d import read_c3d
-from kinestream.core.calibration import calibrate_scaled
+from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.errors import ModelError
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.calibration import calibrate_scaled
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
 from kinestream.core.model.multibody import build_multibody
 

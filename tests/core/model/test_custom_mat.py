@@ -9,7 +9,7 @@ import pytest
 import scipy.io
 
 from kinestream.core.errors import ModelError
-from kinestream.core.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.model.custom_mat import (
     FREE_JOINT,
     from_custom_rows,
@@ -17,7 +17,7 @@ from kinestream.core.model.custom_mat import (
     to_custom_rows,
 )
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.muscles import MusclePaths
+from kinestream.core.muscles.paths import MusclePaths
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -9,8 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kinestream.core.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.errors import ModelError
+from kinestream.core.gait.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.model.multibody import Multibody, build_multibody
 from kinestream.core.model.osim import read_osim
 

@@ -7,10 +7,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from kinestream.core.capture import Capture, Markers, windowed_sampling
-from kinestream.core.cdr import deserialize
+from kinestream.core.bag.cdr import deserialize
+from kinestream.core.capture.messages import FORCE_PLATE_FRAME, force_plate_frame
+from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.capture.records import Capture, Markers, windowed_sampling
 from kinestream.core.errors import ModelError
-from kinestream.core.mocap_messages import FORCE_PLATE_FRAME, force_plate_frame
 from kinestream.core.model.external_loads import (
     body_loads,
     column_group,
@@ -20,7 +21,6 @@ from kinestream.core.model.external_loads import (
 )
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table
 
 if TYPE_CHECKING:
     from pathlib import Path

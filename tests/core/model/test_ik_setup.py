@@ -10,13 +10,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
+from kinestream.core.capture.opensim_files import read_table, read_trc
 from kinestream.core.errors import ModelError
-from kinestream.core.id_tool import coordinates_from_table, in_range
-from kinestream.core.kinematics import CoordinateTask
+from kinestream.core.gait.id_tool import coordinates_from_table, in_range
+from kinestream.core.gait.kinematics import CoordinateTask
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.opensim_files import read_table, read_trc
 
 if TYPE_CHECKING:
     from pathlib import Path

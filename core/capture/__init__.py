@@ -1,0 +1,1 @@
+"""Motion captures and their file formats: records, C3D, OpenSim files, the replay timeline."""

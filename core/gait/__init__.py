@@ -1,0 +1,1 @@
+"""Gait kinematics and dynamics: inverse kinematics, filters, inverse dynamics, offline tools."""

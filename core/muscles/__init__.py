@@ -1,0 +1,1 @@
+"""Muscles: paths, Hill curves, EMG, recruitment by static optimisation, MusIC."""

@@ -1,0 +1,76 @@
+"""Force plates as body loads: assignment, interpolation, reference points."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kinestream.core.errors import ModelError
+from kinestream.core.gait.plates import PlateSamples, parse_assignment, plate_loads, reference_point
+
+
+def test_plates_assignment_parsing() -> None:
+    assert parse_assignment(['1=LFoot', ' 2 = RFoot ']) == {'1': 'LFoot', '2': 'RFoot'}
+    with pytest.raises(ModelError, match="'1:LFoot'"):
+        parse_assignment(['1:LFoot'])
+
+
+def test_plates_loads_interpolate_and_skip_unassigned() -> None:
+    times = np.array([0.0, 0.01, 0.02])
+    force = np.array([[0.0, 0.0, 100.0], [0.0, 0.0, 200.0], [0.0, 0.0, 300.0]])
+    plates = [
+        PlateSamples('1', times, force, np.zeros((3, 3)), np.array([0.2, 0.3, 0.0])),
+        PlateSamples('3', times, force, np.zeros((3, 3)), np.zeros(3)),
+    ]
+    loads = plate_loads(plates, {'1': 'LFoot'}, np.array([0.005, 0.015, 0.5]))
+    assert [load.body for load in loads] == ['LFoot']
+    np.testing.assert_allclose(loads[0].force[:, 2], [150.0, 250.0, 0.0])
+    np.testing.assert_allclose(loads[0].point[:2], [[0.2, 0.3, 0.0]] * 2)  # zero load after
+    np.testing.assert_allclose(loads[0].torque[2], 0.0)
+
+
+def test_plates_reference_point() -> None:
+    corners = np.array([[0, 0, 0], [0.6, 0, 0], [0.6, 0.4, 0], [0, 0.4, 0]], dtype=float)
+    np.testing.assert_allclose(reference_point(2, corners.reshape(-1)), [0.3, 0.2, 0.0])
+    np.testing.assert_allclose(reference_point(0, np.zeros(0)), np.zeros(3))
+
+
+def test_plates_automatic_assignment_matches_the_workshop(data) -> None:
+    """ChgtDirection04: CusToM's workshop assigns platform 1 to the left foot, 2 to the right."""
+    import logging  # noqa: PLC0415
+
+    from kinestream.core.capture.c3d import read_c3d  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.gait.plates import assign_by_proximity  # noqa: PLC0415
+    from kinestream.core.model.custom import custom_leg_model  # noqa: PLC0415
+    from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
+
+    logging.disable(logging.WARNING)
+    folder = data / 'custom'
+    model = custom_leg_model(folder, height=1.78, mass=80.0)
+    multibody = build_multibody(model)
+    capture = read_c3d(folder / 'ChgtDirection04.c3d')
+    markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+    q = (
+        InverseKinematics(multibody, markers, capture.markers.labels)
+        .solve(capture.markers.positions)
+        .q
+    )
+    logging.disable(logging.NOTSET)
+    plates = capture.force_plates
+    samples = [
+        PlateSamples(
+            p.name,
+            plates.sampling.times,
+            p.force,
+            p.moment,
+            reference_point(p.type, p.corners.reshape(-1)),
+            np.where(p.cop_valid[:, None], p.center_of_pressure, np.nan),
+        )
+        for p in plates.plates
+    ]
+    seen: set[tuple[str, str]] = set()
+    for i in range(0, capture.n_frames, 5):
+        feet = multibody.body_origins(q[i], ['LFoot', 'RFoot'])
+        seen |= set(assign_by_proximity(samples, capture.frame_times[i], feet).items())
+    assert seen == {('1', 'LFoot'), ('2', 'RFoot')}
