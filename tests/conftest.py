@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import random
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -117,3 +118,48 @@ class Spinner:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(10)
+
+
+# the full envelope's optimum found by differential evolution (bench/ride.py): within it
+GENTLE = {
+    'alpha_s': 0.2629,
+    'omega_s': 1.7463,
+    'omega_1': 1.416,
+    'omega_5': 0.1463,
+    'omega_6': 3.6377,
+}
+
+
+def gentle_ride(tmp_path: Path, *args: str) -> subprocess.Popen[str]:
+    """``python -m kinestream.launch.ride`` along :data:`GENTLE`, started (stdout, stderr piped)."""
+    params = tmp_path / 'gentle.json'
+    params.write_text(json.dumps(GENTLE))
+    command = [sys.executable, '-m', 'kinestream.launch.ride', '--params', str(params), *args]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def decoded(bag: Path, topic: str) -> list[Any]:
+    """Every message of ``topic`` in the bag, decoded by mcap-ros2 (not the project's reader)."""
+    from mcap.reader import make_reader  # noqa: PLC0415
+    from mcap_ros2.decoder import DecoderFactory  # noqa: PLC0415
+
+    messages = []
+    for path in sorted(bag.glob('*.mcap')):
+        with path.open('rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            messages += [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
+    return messages
+
+
+def node_processes(parent: int) -> dict[int, str]:
+    """The node module (``kinestream.nodes.X``) of each child process of ``parent``, by pid."""
+    found = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            command = (stat.parent / 'cmdline').read_bytes().split(b'\0')
+        except (OSError, IndexError):
+            continue
+        if ppid == parent and b'-m' in command:
+            found[int(stat.parent.name)] = command[command.index(b'-m') + 1].decode()
+    return found

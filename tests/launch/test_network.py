@@ -24,9 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
-from conftest import wait_for
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
+from conftest import decoded, gentle_ride, node_processes, wait_for
 
 from kinestream.launch.processes import graph_environment
 from kinestream.nodes.network import DECISION_VARIABLE, PROFILE, PROFILE_VARIABLE, RANGE_VARIABLE
@@ -35,16 +33,7 @@ from kinestream.nodes.spin import run_node
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-ROOT = Path(__file__).parents[2]
 INTRUDER = Path(__file__).with_name('intruder.py')
-# the full envelope's optimum found by differential evolution (bench/ride.py): within it
-GENTLE = {
-    'alpha_s': 0.2629,
-    'omega_s': 1.7463,
-    'omega_1': 1.416,
-    'omega_5': 0.1463,
-    'omega_6': 3.6377,
-}
 TIMEOUT = 60.0  # s
 LOOPBACK = ipaddress.ip_network('127.0.0.0/8')
 TABLES = ('udp', 'udp6', 'tcp', 'tcp6')
@@ -78,32 +67,8 @@ def process_sockets(pid: int) -> set[tuple[str, str, int]]:
     return sockets
 
 
-def children(pid: int) -> dict[int, str]:
-    """The node module of each child process of ``pid`` (kinestream.nodes.X)."""
-    found = {}
-    for stat in Path('/proc').glob('[0-9]*/stat'):
-        try:
-            parent = int(stat.read_text().rsplit(')', 1)[1].split()[1])
-            command = (stat.parent / 'cmdline').read_bytes().split(b'\0')
-        except (OSError, IndexError):
-            continue
-        if parent == pid and b'-m' in command:
-            found[int(stat.parent.name)] = command[command.index(b'-m') + 1].decode()
-    return found
-
-
 def not_loopback(sockets: set[tuple[str, str, int]]) -> set[tuple[str, str, int]]:
     return {s for s in sockets if ipaddress.ip_address(s[1]) not in LOOPBACK}
-
-
-def ride(tmp_path: Path, *args: str) -> subprocess.Popen[str]:
-    """launch_scripts/ride.py at rate 1 along a profile within the envelope."""
-    params = tmp_path / 'gentle.json'
-    params.write_text(json.dumps(GENTLE))
-    command = [sys.executable, '-m', 'kinestream.launch.ride', '--params', str(params)]
-    return subprocess.Popen(
-        [*command, '--rate', '1', *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
 
 
 def watch_sockets(process: subprocess.Popen[str], nodes: set[str]) -> dict[str, set]:
@@ -113,7 +78,7 @@ def watch_sockets(process: subprocess.Popen[str], nodes: set[str]) -> dict[str, 
     while process.poll() is None:
         if time.monotonic() > deadline:
             pytest.fail(f'the graph did not finish within {TIMEOUT} s')
-        for pid, module in children(process.pid).items():
+        for pid, module in node_processes(process.pid).items():
             try:
                 seen.setdefault(module.rsplit('.', 1)[-1], set()).update(process_sockets(pid))
             except (FileNotFoundError, ProcessLookupError):  # it exited meanwhile
@@ -127,7 +92,7 @@ def test_graph_sockets_are_bound_to_loopback_only(tmp_path: Path) -> None:
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
         port = probe.getsockname()[1]
-    process = ride(
+    process = gentle_ride(
         tmp_path, '--duration', '6', '--record', str(tmp_path / 'bag'), '--foxglove', str(port)
     )
     seen = watch_sockets(process, {'ride_replay', 'ride_safety', 'recorder', 'foxglove_bridge'})
@@ -251,15 +216,6 @@ def report(process: subprocess.Popen[str]) -> dict:
     return json.loads(stdout.strip().splitlines()[-1])
 
 
-def decoded(bag: Path, topic: str) -> list:
-    messages = []
-    for path in sorted(bag.glob('*.mcap')):
-        with path.open('rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            messages += [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
-    return messages
-
-
 def test_graph_is_out_of_reach_of_another_network(namespace, tmp_path: Path) -> None:
     name, host = namespace
     # the control: a participant as rmw_fastrtps's own LOCALHOST makes it (sockets on 0.0.0.0)
@@ -277,7 +233,7 @@ def test_graph_is_out_of_reach_of_another_network(namespace, tmp_path: Path) -> 
     assert 'host_control' in probe['nodes']
     # the graph, kinestream's way: nothing of it is seen or fed from the namespace
     bag = tmp_path / 'bag'
-    graph = ride(tmp_path, '--duration', '12', '--record', str(bag))
+    graph = gentle_ride(tmp_path, '--duration', '12', '--record', str(bag))
     try:
         wait_for(bag.is_dir, TIMEOUT, 'the graph (the recorder taking its topics)')
         probe = report(intruder(name, host, 8.0))

@@ -13,9 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import run_script
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
+from conftest import decoded, run_script
 from websockets.sync.client import connect
 
 from kinestream.core.bag.cdr import deserialize
@@ -32,16 +30,6 @@ def ride(data: Path, *args: str, record: Path | None = None) -> subprocess.Compl
     recording = ['--record', str(record)] if record is not None else []
     ride_file = str(data / 'winx' / 'winx_ride.json')
     return run_script('ride.py', '--ride', ride_file, '--rate', '0', *recording, *args)
-
-
-def decoded(bag: Path, topic: str) -> list:
-    """Every message of ``topic`` in the bag, decoded by mcap-ros2 (not the project's reader)."""
-    messages = []
-    for path in sorted(bag.glob('*.mcap')):
-        with path.open('rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            messages += [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
-    return messages
 
 
 def test_ride_records_and_summarises(tmp_path: Path, data: Path) -> None:

@@ -7,70 +7,33 @@ crash, the recording held no ERROR verdict.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
-import subprocess
-import sys
 import threading
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-from conftest import Spinner, wait_for
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
+from conftest import Spinner, decoded, gentle_ride, node_processes, wait_for
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kinestream_msgs.msg import RideSafety
 
-ROOT = Path(__file__).parents[2]
+if TYPE_CHECKING:
+    from pathlib import Path
+
 TIMEOUT = 120.0  # s
-# the full envelope's optimum found by differential evolution (bench/ride.py): within it
-GENTLE = {
-    'alpha_s': 0.2629,
-    'omega_s': 1.7463,
-    'omega_1': 1.416,
-    'omega_5': 0.1463,
-    'omega_6': 3.6377,
-}
-
-
-def ride(tmp_path: Path, *args: str) -> subprocess.Popen[str]:
-    """launch_scripts/ride.py along a profile within the envelope."""
-    params = tmp_path / 'gentle.json'
-    params.write_text(json.dumps(GENTLE))
-    command = [sys.executable, '-m', 'kinestream.launch.ride', '--params', str(params)]
-    return subprocess.Popen(
-        [*command, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-
-
-def decoded(bag: Path, topic: str) -> list:
-    """Every message of ``topic`` in the bag, decoded by mcap-ros2 (not the project's reader)."""
-    messages = []
-    for path in sorted(bag.glob('*.mcap')):
-        with path.open('rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            messages += [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
-    return messages
 
 
 def node_process(parent: int, module: str) -> int:
     """The process id of node ``kinestream.nodes.<module>`` started by process ``parent``."""
-    for stat in Path('/proc').glob('[0-9]*/stat'):
-        try:
-            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
-            command = (stat.parent / 'cmdline').read_bytes()
-        except (OSError, IndexError):
-            continue
-        if ppid == parent and f'kinestream.nodes.{module}'.encode() in command:
-            return int(stat.parent.name)
-    return 0
+    return next(
+        (p for p, m in node_processes(parent).items() if m == f'kinestream.nodes.{module}'), 0
+    )
 
 
 def test_ride_at_1_khz_in_real_time_is_never_stale(tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
-    process = ride(
+    process = gentle_ride(
         tmp_path, '--period', '0.001', '--duration', '5', '--rate', '1', '--record', str(bag)
     )
     _, stderr = process.communicate(timeout=TIMEOUT)
@@ -100,7 +63,7 @@ def test_ride_records_an_error_when_the_replay_crashes(ros_context, tmp_path: Pa
     watch = Verdicts(ros_context)
     spinner = Spinner(ros_context, [watch])
     # at rate 0 the watchdog waits 10 s: it cannot be what puts the ERROR in the recording
-    process = ride(tmp_path, '--duration', '180', '--rate', '0', '--record', str(bag))
+    process = gentle_ride(tmp_path, '--duration', '180', '--rate', '0', '--record', str(bag))
     try:
         wait_for(lambda: watch.samples >= 500, TIMEOUT, 'the ride under way')
         replay = node_process(process.pid, 'ride_replay')
