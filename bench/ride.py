@@ -36,11 +36,11 @@ import numpy as np
 
 from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import read_messages
-from kinestream.core.ride.dynamics import Stabilisation, inverse_dynamics, simulate
+from kinestream.core.ride.dynamics import Stabilisation, drive_forces, simulate
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.fitness import envelope_fitness, source_fitness
+from kinestream.core.ride.global_formulation import ride_model
 from kinestream.core.ride.monitor import SIDES, SafetyMonitor
-from kinestream.core.ride.multibody import ride_model
 from kinestream.core.ride.optimisation import optimise, sensitivity
 from kinestream.core.ride.parameters import PROFILE_PARAMETERS, Winx, load_winx
 from kinestream.core.ride.profiles import times
@@ -192,7 +192,7 @@ def dynamics_section(winx: Winx) -> None:
         t = times(duration, 0.01, start=0.0)
         motion = profile_motion(winx.geometry, winx.optimum, t)
         started = time.perf_counter()
-        forces = inverse_dynamics(ride, t, motion.q[0], motion.q[1], motion.q[2])
+        forces = drive_forces(ride, t, motion.q[0], motion.q[1], motion.q[2])
         peak = np.abs(forces.drives).max(axis=0)
         print(
             f'   {duration:.0f} s: inverse dynamics {len(t)} samples in '

@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.ride.assessment import assess_ride
 from kinestream.core.ride.monitor import SIDES, STALE_AFTER
 from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.profiles import sampled_jets, times
 from kinestream.core.ride.recording import read_ride
-from kinestream.core.ride.report import ride_report
 from kinestream.core.ride.seat import seat_motion
 from kinestream.launch.processes import (
     Wiring,
@@ -104,7 +104,7 @@ def summary(bag: Path, ride: Path) -> str:
         )
     inner = t[0] + times(t[-1] - t[0], period, start=0.0)
     motion = seat_motion(winx.geometry, sampled_jets(t, recording.driven, inner), inner)
-    lines.append(ride_report(motion, winx.inertia.gravity).summary())
+    lines.append(assess_ride(motion, winx.inertia.gravity).summary())
     return '\n'.join(lines)
 
 

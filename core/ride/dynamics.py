@@ -1,7 +1,7 @@
 """Ride dynamics: the drives' inverse dynamics and forward simulation of the constrained system.
 
 Equations of motion of the Pinocchio model with the loop cut
-(:mod:`kinestream.core.ride.multibody`), in its coordinates q (6):
+(:mod:`kinestream.core.ride.global_formulation`), in its coordinates q (6):
 
     M(q) a + h(q, v) = S^T u + J(q)^T lambda,    phi(q) = 0,
 
@@ -49,13 +49,13 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from kinestream.core.errors import RideError
+from kinestream.core.ride.global_formulation import loop, loop_bias
 from kinestream.core.ride.mechanism import DRIVEN_INDEX
-from kinestream.core.ride.multibody import loop, loop_bias
 
 if TYPE_CHECKING:
     import numpy.typing as npt
 
-    from kinestream.core.ride.multibody import RideModel
+    from kinestream.core.ride.global_formulation import RideModel
 
     FloatArray = npt.NDArray[np.float64]
 
@@ -91,7 +91,7 @@ class DriveForces:
     v: FloatArray
 
 
-def inverse_dynamics(
+def drive_forces(
     ride: RideModel, times: FloatArray, q: FloatArray, v: FloatArray, a: FloatArray
 ) -> DriveForces:
     """The drive and constraint forces that produce the motion (N, 6) q, v, a at ``times`` (N,).
@@ -239,7 +239,7 @@ def simulate(
 
     Args:
         ride: the Pinocchio model.
-        forces: drive forces over time (from :func:`inverse_dynamics` or elsewhere).
+        forces: drive forces over time (from :func:`drive_forces` or elsewhere).
         q0: (6,) initial coordinates (on the constraint manifold).
         v0: (6,) initial speeds.
         stabilisation: Baumgarte or coordinate projection.

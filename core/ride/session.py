@@ -24,8 +24,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from kinestream.core.errors import RideError
-from kinestream.core.ride.dynamics import inverse_dynamics
-from kinestream.core.ride.multibody import ride_model
+from kinestream.core.ride.dynamics import drive_forces
+from kinestream.core.ride.global_formulation import ride_model
 from kinestream.core.ride.parameters import STANDARD_GRAVITY, Profile
 from kinestream.core.ride.profiles import profile_jets, read_trajectory, sampled_jets, times
 from kinestream.core.ride.recording import read_ride
@@ -154,7 +154,7 @@ def ride_stream(
         driven = profile_jets(profile or winx.optimum, t)
     motion = seat_motion(winx.geometry, driven, t, frame_orders=3)
     ride = ride_model(winx.geometry, winx.inertia)
-    forces = inverse_dynamics(ride, t, motion.q[0], motion.q[1], motion.q[2])
+    forces = drive_forces(ride, t, motion.q[0], motion.q[1], motion.q[2])
     rotation, curvature = motion.rotation[0], motion.rotation[2]
     # body angular acceleration: the skew part of R^T R'' (R^T R' is skew, (R'^T R') symmetric)
     skew = np.einsum('nji,njk->nik', rotation, curvature)

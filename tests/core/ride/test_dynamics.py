@@ -8,15 +8,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kinestream.core.ride.dynamics import Stabilisation, inverse_dynamics, project, simulate
+from kinestream.core.ride.dynamics import Stabilisation, drive_forces, project, simulate
+from kinestream.core.ride.global_formulation import loop, ride_model
 from kinestream.core.ride.mechanism import DRIVEN_INDEX
-from kinestream.core.ride.multibody import loop, ride_model
 from kinestream.core.ride.profiles import times
 from kinestream.core.ride.seat import profile_motion
 
 if TYPE_CHECKING:
     from kinestream.core.ride.dynamics import DriveForces
-    from kinestream.core.ride.multibody import RideModel
+    from kinestream.core.ride.global_formulation import RideModel
     from kinestream.core.ride.parameters import Winx
     from kinestream.core.ride.seat import SeatMotion
 
@@ -26,17 +26,17 @@ def ride(winx: Winx) -> RideModel:
     return ride_model(winx.geometry, winx.inertia)
 
 
-def drive_forces(winx: Winx, ride: RideModel, duration: float) -> tuple[SeatMotion, DriveForces]:
+def profile_forces(winx: Winx, ride: RideModel, duration: float) -> tuple[SeatMotion, DriveForces]:
     t = times(duration, 0.005, start=0.0)
     motion = profile_motion(winx.geometry, winx.optimum, t)
-    return motion, inverse_dynamics(ride, t, motion.q[0], motion.q[1], motion.q[2])
+    return motion, drive_forces(ride, t, motion.q[0], motion.q[1], motion.q[2])
 
 
 def test_inverse_dynamics_power_equals_energy_rate(winx: Winx, ride: RideModel) -> None:
     # the loop's forces do no work: the drives' power is the rate of kinetic plus potential energy
     t = times(6.0, 0.001, start=0.0)
     motion = profile_motion(winx.geometry, winx.optimum, t)
-    forces = inverse_dynamics(ride, t, motion.q[0], motion.q[1], motion.q[2])
+    forces = drive_forces(ride, t, motion.q[0], motion.q[1], motion.q[2])
     data = ride.model.createData()
     energy = np.array(
         [
@@ -51,7 +51,7 @@ def test_inverse_dynamics_power_equals_energy_rate(winx: Winx, ride: RideModel) 
 
 
 def test_inverse_dynamics_balances_every_coordinate(winx: Winx, ride: RideModel) -> None:
-    motion, forces = drive_forces(winx, ride, 2.0)
+    motion, forces = profile_forces(winx, ride, 2.0)
     data = ride.model.createData()
     for n in range(0, len(forces.times), 37):
         q, v, a = motion.q[0, n], motion.q[1, n], motion.q[2, n]
@@ -68,7 +68,7 @@ def test_inverse_dynamics_balances_every_coordinate(winx: Winx, ride: RideModel)
 def test_simulation_with_drive_servos_reproduces_the_motion(
     winx: Winx, ride: RideModel, stabilisation: Stabilisation
 ) -> None:
-    motion, forces = drive_forces(winx, ride, 5.0)
+    motion, forces = profile_forces(winx, ride, 5.0)
     simulation = simulate(
         ride,
         forces,
@@ -85,7 +85,7 @@ def test_simulation_with_drive_servos_reproduces_the_motion(
 
 
 def test_feedforward_alone_follows_for_a_while(winx: Winx, ride: RideModel) -> None:
-    motion, forces = drive_forces(winx, ride, 3.0)
+    motion, forces = profile_forces(winx, ride, 3.0)
     simulation = simulate(
         ride,
         forces,
@@ -99,7 +99,7 @@ def test_feedforward_alone_follows_for_a_while(winx: Winx, ride: RideModel) -> N
 
 
 def test_baumgarte_pulls_a_drifted_state_back(winx: Winx, ride: RideModel) -> None:
-    motion, forces = drive_forces(winx, ride, 3.0)
+    motion, forces = profile_forces(winx, ride, 3.0)
     q0 = motion.q[0, 0].copy()
     q0[3] += 1e-4  # the arm off the rod end by about 0.26 mm
     simulations = {

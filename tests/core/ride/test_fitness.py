@@ -16,7 +16,12 @@ from kinestream.core.ride.fitness import (
     envelope_fitness,
     source_fitness,
 )
-from kinestream.core.ride.multibody import ride_model, seat_rotations, seat_states, solve_global
+from kinestream.core.ride.global_formulation import (
+    ride_model,
+    seat_rotations,
+    seat_states,
+    solve_global,
+)
 from kinestream.core.ride.optimisation import optimise, sensitivity
 from kinestream.core.ride.parameters import PROFILE_PARAMETERS, STANDARD_GRAVITY
 from kinestream.core.ride.profiles import profile_jets

@@ -11,7 +11,12 @@ import pytest
 
 from kinestream.core.errors import RideError
 from kinestream.core.ride import mechanism
-from kinestream.core.ride.multibody import ride_model, seat_rotations, seat_states, solve_global
+from kinestream.core.ride.global_formulation import (
+    ride_model,
+    seat_rotations,
+    seat_states,
+    solve_global,
+)
 from kinestream.core.ride.parameters import CM, STANDARD_GRAVITY, load_winx
 from kinestream.core.ride.profiles import profile_jets, sampled_jets, times
 from kinestream.core.ride.seat import profile_motion, seat_motion

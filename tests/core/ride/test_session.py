@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from kinestream.core.errors import BagError, RideError
+from kinestream.core.ride.assessment import assess_ride
 from kinestream.core.ride.profiles import profile_jets, times
 from kinestream.core.ride.recording import read_ride
-from kinestream.core.ride.report import ride_report
 from kinestream.core.ride.session import read_profile, ride_stream
 
 if TYPE_CHECKING:
@@ -72,7 +72,7 @@ def test_ride_stream_csv_missing_column(tmp_path: Path, winx: Winx) -> None:
 
 def test_ride_report_counts(winx: Winx) -> None:
     stream = ride_stream(winx, duration=30.0, period=0.01)
-    report = ride_report(stream.motion, winx.inertia.gravity)
+    report = assess_ride(stream.motion, winx.inertia.gravity)
     velocity = stream.motion.velocity()
     assert report.fun[0] == pytest.approx(np.count_nonzero(velocity[:, 0] > 11.11) * 0.01)
     force = stream.force_g

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True, slots=True)
-class RideReport:
+class RideAssessment:
     """A ride against an envelope (sides in :data:`SIDES` order).
 
     Attributes:
@@ -115,12 +115,12 @@ class RideReport:
         return '\n'.join(lines)
 
 
-def ride_report(
+def assess_ride(
     motion: SeatMotion,
     gravity: FloatArray,
     *,
     envelope: Envelope = EAGER_2016,
-) -> RideReport:
+) -> RideAssessment:
     """The report of a ride sampled evenly (``motion.times``), its felt jerk included.
 
     ``motion`` must keep the seat frame's rate (``frame_orders`` of at least 2).
@@ -132,7 +132,7 @@ def ride_report(
     time_above = (signal[:, None, :] >= levels[:, :, None]).sum(axis=2) * period
     fun = speed_counts(motion.velocity()) * period
     jerk = np.abs(motion.felt_jerk(gravity))
-    return RideReport(
+    return RideAssessment(
         duration=float(motion.times[-1] - motion.times[0]),
         period=period,
         envelope=envelope.name,
