@@ -70,15 +70,13 @@ def customs_forces(results: object, which: str, solid: int) -> np.ndarray:
 
 
 def geometry(model: CustomModel, multibody: Multibody, q: np.ndarray) -> None:
-    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics  # noqa: PLC0415
 
     experimental = load('ExperimentalData')
     ik_results = load('InverseKinematicsResults')
     muscles = load('MuscleForcesComputationResults')
     labels = [str(m.name) for m in experimental.MarkerPositions]
-    solver = InverseKinematics(
-        multibody, [ModelMarker(m.name, m.body, m.location) for m in model.osim.markers], labels
-    )
+    solver = InverseKinematics(multibody, list(model.osim.markers), labels)
     captured = np.stack([m.position for m in experimental.MarkerPositions], axis=1)
     paths = MusclePaths(multibody, model.muscles)
     index = {c: j for j, c in enumerate(multibody.coordinates)}

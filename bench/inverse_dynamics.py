@@ -21,7 +21,7 @@ import numpy as np
 from kinestream.core.capture.opensim_files import read_table, read_trc
 from kinestream.core.gait.dynamics import inverse_dynamics
 from kinestream.core.gait.id_tool import run_inverse_dynamics, smoothed_trajectory
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.external_loads import body_loads, read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
@@ -112,9 +112,7 @@ def main() -> int:
         )
     osim = read_osim(FOLDER / 'OutputReference' / 'subject01_simbody.osim')
     _, _, markers = read_trc(FOLDER / 'subject01_walk1.trc')
-    ik = InverseKinematics(
-        multibody, [ModelMarker(m.name, m.body, m.location) for m in osim.markers], markers.labels
-    )
+    ik = InverseKinematics(multibody, list(osim.markers), markers.labels)
     start = ik.solve(markers.positions[:1], np.array([c.default for c in osim.coordinates])).q[0]
     ik_s = best_of(lambda: ik.solve(markers.positions, start), repeat=3)
     result = ik.solve(markers.positions, start)

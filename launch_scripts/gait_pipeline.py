@@ -58,7 +58,7 @@ from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.custom_tool import compare_to_custom
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.gait.plates import parse_assignment
 from kinestream.core.model.calibration import calibrate_scaled
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
@@ -213,7 +213,7 @@ def calibrate(args: argparse.Namespace, path: Path) -> None:
 
     def build(scales: dict[str, float]) -> InverseKinematics:
         model = custom_leg_model(args.tables, height=args.height, mass=args.mass, scales=scales)
-        markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+        markers = list(model.markers)
         return InverseKinematics(build_multibody(model), markers, capture.markers.labels)
 
     nominal = build({})

@@ -60,6 +60,7 @@ if TYPE_CHECKING:
     import numpy.typing as npt
 
     from kinestream.core.model.multibody import Multibody
+    from kinestream.core.model.osim import Marker
 
     FloatArray = npt.NDArray[np.float64]
     BoolArray = npt.NDArray[np.bool_]
@@ -97,15 +98,6 @@ def _once(message: str) -> None:
     if message not in _REPORTED:
         _REPORTED.add(message)
         LOG.warning(message)
-
-
-@dataclass(frozen=True, slots=True)
-class ModelMarker:
-    """A marker of the model: name, body and location (3,) in the body frame, m."""
-
-    name: str
-    body: str
-    location: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,7 +191,7 @@ class InverseKinematics:
     def __init__(
         self,
         multibody: Multibody,
-        markers: Sequence[ModelMarker],
+        markers: Sequence[Marker],
         labels: Sequence[str],
         *,
         weights: Mapping[str, float] | None = None,
@@ -288,7 +280,7 @@ class InverseKinematics:
         self.task_values = np.array([t.value for _, t in kept], dtype=np.float64)
         self._task_rows = np.eye(self.multibody.nq)[self.task_index]  # (T, n)
 
-    def _add_marker_frame(self, marker: ModelMarker) -> int:
+    def _add_marker_frame(self, marker: Marker) -> int:
         body = self.multibody.body_frames.get(marker.body)
         if body is None:
             msg = f'marker {marker.name}: the model has no body {marker.body!r}'

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from kinestream.core.errors import ModelError
-from kinestream.core.gait.kinematics import CoordinateTask, InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import CoordinateTask, InverseKinematics
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import XmlReader, parse_xml
 
@@ -287,7 +287,7 @@ def model_inverse_kinematics(
     marker_weights = {} if setup is None else setup.marker_weights()
     return InverseKinematics(
         build_multibody(osim) if multibody is None else multibody,
-        [ModelMarker(m.name, m.body, m.location) for m in osim.markers],
+        list(osim.markers),
         labels,
         weights=marker_weights | dict(weights or {}),
         default_weight=1.0 if setup is None else setup.default_marker_weight,

@@ -248,7 +248,7 @@ def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> N
 
     from kinestream.core.capture.opensim_files import read_trc  # noqa: PLC0415
     from kinestream.core.gait.filtering import CausalDifferentiator  # noqa: PLC0415
-    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics  # noqa: PLC0415
     from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
     from kinestream.core.model.osim import read_osim  # noqa: PLC0415
 
@@ -281,9 +281,7 @@ def test_gait_pipeline_from_markers_equals_core(tmp_path: Path, data: Path) -> N
     osim = read_osim(model)
     multibody = build_multibody(osim)
     times, rate, markers = read_trc(folder / 'subject01_walk1.trc')
-    ik = InverseKinematics(
-        multibody, [ModelMarker(m.name, m.body, m.location) for m in osim.markers], markers.labels
-    )
+    ik = InverseKinematics(multibody, list(osim.markers), markers.labels)
     q = ik.solve(markers.positions, np.array([c.default for c in osim.coordinates])).q
     differentiator = CausalDifferentiator(rate, window=9)
     estimates = [

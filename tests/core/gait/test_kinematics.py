@@ -13,17 +13,17 @@ from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.capture.opensim_files import read_trc
 from kinestream.core.errors import ModelError
 from kinestream.core.gait.filtering import CausalDifferentiator
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.multibody import build_multibody
-from kinestream.core.model.osim import read_osim
+from kinestream.core.model.osim import Marker, read_osim
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 
-def model_markers(osim) -> list[ModelMarker]:
-    return [ModelMarker(m.name, m.body, m.location) for m in osim.markers]
+def model_markers(osim) -> list[Marker]:
+    return list(osim.markers)
 
 
 @pytest.fixture(scope='module')

@@ -40,7 +40,7 @@ def test_plates_automatic_assignment_matches_the_workshop(data) -> None:
     import logging  # noqa: PLC0415
 
     from kinestream.core.capture.c3d import read_c3d  # noqa: PLC0415
-    from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker  # noqa: PLC0415
+    from kinestream.core.gait.kinematics import InverseKinematics  # noqa: PLC0415
     from kinestream.core.gait.plates import assign_by_proximity  # noqa: PLC0415
     from kinestream.core.model.custom import custom_leg_model  # noqa: PLC0415
     from kinestream.core.model.multibody import build_multibody  # noqa: PLC0415
@@ -50,7 +50,7 @@ def test_plates_automatic_assignment_matches_the_workshop(data) -> None:
     model = custom_leg_model(folder, height=1.78, mass=80.0)
     multibody = build_multibody(model)
     capture = read_c3d(folder / 'ChgtDirection04.c3d')
-    markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+    markers = list(model.markers)
     q = (
         InverseKinematics(multibody, markers, capture.markers.labels)
         .solve(capture.markers.positions)

@@ -12,7 +12,7 @@ import pytest
 
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.errors import ModelError
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.calibration import calibrate_scaled
 from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
 from kinestream.core.model.multibody import build_multibody
@@ -20,11 +20,13 @@ from kinestream.core.model.multibody import build_multibody
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from kinestream.core.model.osim import Marker
+
 HEIGHT, MASS = 1.78, 80.0  # the side-step subject
 
 
-def markers_of(model) -> list[ModelMarker]:
-    return [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+def markers_of(model) -> list[Marker]:
+    return list(model.markers)
 
 
 def test_custom_model_masses_and_markers(data: Path) -> None:

@@ -9,7 +9,7 @@ import pytest
 import scipy.io
 
 from kinestream.core.errors import ModelError
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.custom_mat import (
     FREE_JOINT,
     from_custom_rows,
@@ -57,7 +57,7 @@ def test_custom_mat_markers_land_where_custom_reconstructs_them(side_step) -> No
     model, multibody, q, ik, trial = side_step
     experimental = load(trial / 'ExperimentalData.mat', 'ExperimentalData')
     labels = [str(m.name) for m in experimental.MarkerPositions]
-    markers = [ModelMarker(m.name, m.body, m.location) for m in model.osim.markers]
+    markers = list(model.osim.markers)
     solver = InverseKinematics(multibody, markers, labels)
     captured = np.stack([m.position for m in experimental.MarkerPositions], axis=1)
     for frame in range(0, q.shape[0], 10):
