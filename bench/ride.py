@@ -41,7 +41,7 @@ from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.fitness import envelope_fitness, source_fitness
 from kinestream.core.ride.global_formulation import ride_model
 from kinestream.core.ride.monitor import SIDES, SafetyMonitor
-from kinestream.core.ride.optimisation import optimise, sensitivity
+from kinestream.core.ride.optimization import optimize, sensitivity
 from kinestream.core.ride.parameters import PROFILE_PARAMETERS, Winx, load_winx
 from kinestream.core.ride.profiles import times
 from kinestream.core.ride.seat import profile_motion
@@ -242,7 +242,7 @@ def seat_positions(winx: Winx, q: np.ndarray) -> np.ndarray:
     return seat_chain(winx.geometry, jet)[0][0]
 
 
-def optimisation_section(winx: Winx) -> None:
+def optimization_section(winx: Winx) -> None:
     print('5. differential evolution (F 0.7, CR 0.8, population 60, every core)')
     source = source_fitness(winx.geometry)
     reference = source.terms(winx.optimum)
@@ -257,7 +257,7 @@ def optimisation_section(winx: Winx) -> None:
     ):
         for seed in seeds:
             started = time.perf_counter()
-            optimum = optimise(fitness, winx.bounds, generations=generations, seed=seed)
+            optimum = optimize(fitness, winx.bounds, generations=generations, seed=seed)
             terms = optimum.fitness
             print(
                 f'   {label} (seed {seed}): {np.round(optimum.profile.vector, 4).tolist()} '
@@ -281,7 +281,7 @@ def main() -> int:
     offline_section(winx)
     node_section()
     dynamics_section(winx)
-    optimisation_section(winx)
+    optimization_section(winx)
     return 0
 
 

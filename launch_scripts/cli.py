@@ -1,6 +1,6 @@
 """kinestream: one command for the graphs, the offline tools and the files.
 
-    kinestream replay | record | play | gait | ride | ride-optimise | music-build | report |
+    kinestream replay | record | play | gait | ride | ride-optimize | music-build | report |
                info | export
 
 Each subcommand has its own --help (``ride`` takes its profile JSON as
@@ -229,16 +229,16 @@ def record(argv: list[str]) -> int:
     return 0 if code in {0, -signal.SIGINT, -signal.SIGTERM} else code
 
 
-def ride_optimise(argv: list[str]) -> int:
-    """``kinestream ride-optimise``: the WINX profile by differential evolution."""
+def ride_optimize(argv: list[str]) -> int:
+    """``kinestream ride-optimize``: the WINX profile by differential evolution."""
     from tqdm import tqdm  # noqa: PLC0415
 
     from kinestream.core.ride.fitness import envelope_fitness, source_fitness  # noqa: PLC0415
-    from kinestream.core.ride.optimisation import optimise  # noqa: PLC0415
+    from kinestream.core.ride.optimization import optimize  # noqa: PLC0415
     from kinestream.core.ride.parameters import PROFILE_PARAMETERS, load_winx  # noqa: PLC0415
     from kinestream.launch.ride import default_ride  # noqa: PLC0415
 
-    parser = argparse.ArgumentParser(prog='kinestream ride-optimise', description=__doc__)
+    parser = argparse.ArgumentParser(prog='kinestream ride-optimize', description=__doc__)
     parser.add_argument('--ride', default=default_ride(), help='winx_ride.json')
     parser.add_argument(
         '--criterion',
@@ -265,7 +265,7 @@ def ride_optimise(argv: list[str]) -> int:
             bar.set_postfix(best=f'{best:.2f}')
             bar.update()
 
-        optimum = optimise(
+        optimum = optimize(
             fitness,
             winx.bounds,
             generations=args.generations,
@@ -354,16 +354,19 @@ def export(argv: list[str]) -> int:
 
 TOOLS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     'record': (record, 'record live topics into a new bag'),
-    'ride-optimise': (ride_optimise, 'optimise the WINX profile (differential evolution)'),
+    'ride-optimize': (ride_optimize, 'optimize the WINX profile (differential evolution)'),
     'music-build': (music_build, 'build a MusIC database into the cache'),
     'info': (info, 'summarise a capture, a table or a bag'),
     'export': (export, 'a recorded topic to .mot/.sto or CSV'),
 }
+ALIASES = {'ride-optimise': 'ride-optimize'}  # the command's former spelling
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run a subcommand; its exit code (1 on a bad file or parameter, 2 on a bad option)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv:
+        argv[0] = ALIASES.get(argv[0], argv[0])
     commands = {**{k: v[1] for k, v in SCRIPTS.items()}, **{k: v[1] for k, v in TOOLS.items()}}
     commands['report'] = 'reports of a recording (PNG figures and an HTML page)'
     if not argv or argv[0] in {'-h', '--help'} or argv[0] not in commands:

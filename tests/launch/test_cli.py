@@ -23,7 +23,7 @@ COMMANDS = (
     'play',
     'gait',
     'ride',
-    'ride-optimise',
+    'ride-optimize',
     'music-build',
     'report',
     'info',
@@ -72,6 +72,12 @@ def test_cli_subcommand_help(command: str) -> None:
     result = kinestream(command, '--help')
     assert result.returncode == 0, result.stderr
     assert 'usage' in result.stdout
+
+
+def test_cli_former_spelling_still_runs_the_command() -> None:
+    result = kinestream('ride-optimise', '--help')
+    assert result.returncode == 0, result.stderr
+    assert 'usage: kinestream ride-optimize' in result.stdout
 
 
 def test_cli_unknown_subcommand() -> None:

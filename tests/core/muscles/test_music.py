@@ -47,7 +47,7 @@ def gait(data: Path, tmp_path_factory: pytest.TempPathFactory):
     return paths, actuators, cache, database, kinematics, loads
 
 
-def test_music_at_a_grid_node_equals_the_optimisation_it_stored(gait) -> None:
+def test_music_at_a_grid_node_equals_the_optimization_it_stored(gait) -> None:
     paths, actuators, _, database, _, _ = gait
     music = Music(StaticOptimization(paths, actuators), database)
     multibody = paths.multibody

@@ -22,7 +22,7 @@ from kinestream.core.ride.global_formulation import (
     seat_states,
     solve_global,
 )
-from kinestream.core.ride.optimisation import optimise, sensitivity
+from kinestream.core.ride.optimization import optimize, sensitivity
 from kinestream.core.ride.parameters import PROFILE_PARAMETERS, STANDARD_GRAVITY
 from kinestream.core.ride.profiles import profile_jets
 
@@ -135,7 +135,7 @@ def test_differential_evolution_finds_a_reduced_optimum(winx: Winx) -> None:
         for omega_5 in grid[:, 1]:
             vector[free] = omega_s, omega_5
             best = min(best, fitness(vector))
-    optimum = optimise(
+    optimum = optimize(
         fitness, winx.bounds, generations=25, population=30, seed=3, workers=2, fixed=held
     )
     assert optimum.fitness.total <= best + 1e-9

@@ -59,7 +59,7 @@ def workers_count() -> int:
     return len(os.sched_getaffinity(0))
 
 
-def optimise(
+def optimize(
     fitness: RideFitness,
     bounds: FloatArray,
     *,
