@@ -47,7 +47,9 @@ from kinestream.core.model.custom_mat import (
 from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.core.model.multibody import Multibody, build_multibody
 from kinestream.core.muscles.paths import MusclePaths
-from kinestream.core.muscles.recruitment import OVERFLOW, Polynomial, StaticOptimization
+from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 
 if TYPE_CHECKING:
     from kinestream.core.capture.records import Capture
@@ -198,7 +200,7 @@ def muscles(model: CustomModel, multibody: Multibody) -> None:
     tau = leg_torques(model, multibody.coordinates, torques)
     paths = MusclePaths(multibody, model.muscles)
     optimization = StaticOptimization(
-        paths, criterion=Polynomial(3.0), physiology=False, coordinates=paths.crossed()
+        paths, criterion=PolynomialCriterion(3.0), physiology=False, coordinates=paths.crossed()
     )
     started = time.perf_counter()
     solutions = [optimization.solve(q[k], np.zeros(multibody.nq), tau[k]) for k in range(len(q))]
@@ -213,7 +215,7 @@ def muscles(model: CustomModel, multibody: Multibody) -> None:
     )
     ours_cost = (np.array([s.activations for s in solutions])[solved] ** 3).sum(axis=1)
     theirs_cost = (stored.MuscleActivations.T[solved] ** 3).sum(axis=1)
-    overflowed = np.array([s.status == OVERFLOW for s in solutions])
+    overflowed = np.array([s.status == SolverStatus.OVERFLOW for s in solutions])
     print(
         f'\n5. muscle forces, p = 3 (ours {seconds * 1e3:.1f} ms/frame): on the {len(solved)} '
         f'frames CusToM solved, {int((rms <= 0.05).sum())} of {len(rms)} muscles within 5% of '

@@ -25,9 +25,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from static_optimization import so_trial
 
-from kinestream.core.muscles.music import Music, build_database
-from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.music.build import build_database
+from kinestream.core.muscles.music.recruiter import Music
+from kinestream.core.muscles.recruitment.criteria import MinMax, PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
 from kinestream.core.muscles.so_tool import run_static_optimization
+from kinestream.launch.music import progress_bar
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -36,12 +39,12 @@ if TYPE_CHECKING:
     from kinestream.core.model.actuators import Actuator
     from kinestream.core.model.external_loads import ExternalLoads
     from kinestream.core.muscles.paths import MusclePaths
-    from kinestream.core.muscles.recruitment import Criterion
+    from kinestream.core.muscles.recruitment.criteria import Criterion
     from kinestream.core.muscles.so_tool import TrialRecruitment
 
 DENSITIES = ((3, 3), (4, 4), (6, 6), (8, 8))
 # min/max node problems are linear programmes (~4 ms each): (6,6) would take ~15 min to build
-OTHER = (('p = 3', Polynomial(3.0), ((3, 3), (6, 6))), ('min/max', MinMax(), ((3, 3),)))
+OTHER = (('p = 3', PolynomialCriterion(3.0), ((3, 3), (6, 6))), ('min/max', MinMax(), ((3, 3),)))
 PASSES = 3
 WINDOW = {'step_interval': 10, 'start': 0.5, 'end': 1.999}
 
@@ -99,7 +102,8 @@ def main() -> int:
     )
     print(header)
     for density in DENSITIES:
-        database = build_database(optimization, density=density)
+        with progress_bar() as progress:
+            database = build_database(optimization, density=density, progress=progress)
         build = f'{database.seconds:7.1f}' + ('*' if database.from_cache else ' ')
         music = Music(StaticOptimization(paths, actuators), database)
         trial = run_static_optimization(music, kinematics, loads, **WINDOW)
@@ -109,7 +113,7 @@ def main() -> int:
             functools.partial(music_stage, music),
         )
         mean, largest, past, median, correlation = accuracy(trial, optimum)
-        statuses = {s: trial.status.count(s) for s in set(trial.status)}
+        statuses = {str(s): trial.status.count(s) for s in set(trial.status)}
         print(
             f'{density!s:8s} {database.nodes:7d} {build}  | {frame * 1e3:8.3f} '
             f'{so_frame / frame:5.2f} | {recruit * 1e3:10.3f} {so_stage / recruit:5.2f} | '
@@ -138,7 +142,8 @@ def other_criteria(
         states = list(zip(optimum.q, optimum.u, optimum.tau, strict=True))
         so_frame = fastest(states, optimization.solve)
         for density in densities:
-            database = build_database(optimization, density=density)
+            with progress_bar() as progress:
+                database = build_database(optimization, density=density, progress=progress)
             music = Music(StaticOptimization(paths, actuators, criterion=criterion), database)
             trial = run_static_optimization(music, kinematics, loads, **WINDOW)
             frame = fastest(states, music.solve)

@@ -21,7 +21,8 @@ from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.muscles.paths import MusclePaths, read_muscles
-from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.recruitment.criteria import MinMax, PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
 from kinestream.core.muscles.so_tool import run_static_optimization
 
 if TYPE_CHECKING:
@@ -66,8 +67,8 @@ def main() -> int:
             f'({opensim["frames"]} frames)'
         )
     for label, criterion in (
-        ('polynomial p = 2 (active set, else OSQP)', Polynomial(2.0)),
-        ('polynomial p = 3 (SQP)', Polynomial(3.0)),
+        ('polynomial p = 2 (active set, else OSQP)', PolynomialCriterion(2.0)),
+        ('polynomial p = 3 (SQP)', PolynomialCriterion(3.0)),
         ('min/max (HiGHS)', MinMax()),
     ):
         optimization = StaticOptimization(paths, actuators, criterion=criterion)
@@ -78,7 +79,7 @@ def main() -> int:
             )
             best = min(best, float(np.mean(trial.seconds)))
         ratio = f', {reference / best:.0f}x OpenSim' if reference else ''
-        statuses = {s: trial.status.count(s) for s in set(trial.status)}
+        statuses = {str(s): trial.status.count(s) for s in set(trial.status)}
         print(f'ours, {label}: {best * 1e3:.3f} ms per frame{ratio}  {statuses}')
     return 0
 

@@ -288,9 +288,10 @@ def ride_optimise(argv: list[str]) -> int:
 def music_build(argv: list[str]) -> int:
     """``kinestream music-build``: a MusIC database into the cache, on every core."""
     from kinestream.core.model.loading import CUSTOM, muscle_physiology  # noqa: PLC0415
-    from kinestream.core.muscles.music import DEFAULT_DENSITY, build_database, densities  # noqa: PLC0415
-    from kinestream.core.muscles.recruitment import Polynomial  # noqa: PLC0415
+    from kinestream.core.muscles.music.build import DEFAULT_DENSITY, build_database  # noqa: PLC0415
+    from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion  # noqa: PLC0415
     from kinestream.core.muscles.so_tool import load_static_optimization  # noqa: PLC0415
+    from kinestream.launch.music import densities, progress_bar  # noqa: PLC0415
 
     parser = argparse.ArgumentParser(prog='kinestream music-build', description=__doc__)
     parser.add_argument(
@@ -315,10 +316,13 @@ def music_build(argv: list[str]) -> int:
         mass=args.mass,
         calibration=args.calibration,
         actuators=args.actuators,
-        criterion=Polynomial(args.p),
+        criterion=PolynomialCriterion(args.p),
         physiology=muscle_physiology(args.model),
     )
-    database = build_database(optimization, density=args.density, workers=args.workers or None)
+    with progress_bar() as progress:
+        database = build_database(
+            optimization, density=args.density, workers=args.workers or None, progress=progress
+        )
     built = 'from the cache' if database.from_cache else f'built in {database.seconds:.1f} s'
     print(f'MusIC database {args.density}: {database.nodes} nodes, {built}')
     return 0

@@ -73,10 +73,11 @@ from kinestream.core.model.loading import (
 )
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.muscles.emg import emg_channels
-from kinestream.core.muscles.music import DEFAULT_DENSITY, build_database, densities
-from kinestream.core.muscles.recruitment import Polynomial
+from kinestream.core.muscles.music.build import DEFAULT_DENSITY, build_database
+from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
 from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.launch.muscle_report import report
+from kinestream.launch.music import densities, progress_bar
 from kinestream.launch.processes import (
     Wiring,
     add_stream_arguments,
@@ -371,10 +372,11 @@ def prepare_music(args: argparse.Namespace, model: dict[str, object]) -> None:
     optimization = load_static_optimization(
         **model_settings(args, model),
         actuators=args.actuators,
-        criterion=Polynomial(args.p),
+        criterion=PolynomialCriterion(args.p),
         physiology=muscle_physiology(args.model),
     )
-    database = build_database(optimization, density=args.density)
+    with progress_bar() as progress:
+        database = build_database(optimization, density=args.density, progress=progress)
     built = 'from the cache' if database.from_cache else f'built in {database.seconds:.1f} s'
     print(f'MusIC database {args.density}: {database.nodes} nodes, {built}', flush=True)
 

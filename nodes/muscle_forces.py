@@ -4,7 +4,8 @@ Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
 and ``dynamics/joint_torques`` (sensor_msgs/JointState efforts); the two are
 paired by stamp, in the order they come (a replay that loops or seeks back
 repeats stamps: each pass pairs with its own), and each pair is recruited by
-static optimisation (:class:`kinestream.core.muscles.recruitment.StaticOptimization`). Publishes
+static optimisation
+(:class:`kinestream.core.muscles.recruitment.optimization.StaticOptimization`). Publishes
 ``muscles/forces`` (kinestream_msgs/MuscleForces): forces, activations,
 actuator use, overflow, solver status and solve time, with running counts
 of late frames (a solution slower than the time between frames) and dropped
@@ -40,8 +41,10 @@ from sensor_msgs.msg import JointState
 
 from kinestream.core.capture.timeline import to_ns
 from kinestream.core.errors import KinestreamError
-from kinestream.core.muscles.music import DEFAULT_DENSITY, Music, build_database
-from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
+from kinestream.core.muscles.music.build import DEFAULT_DENSITY, build_database
+from kinestream.core.muscles.music.recruiter import Music
+from kinestream.core.muscles.recruitment.criteria import MinMax, PolynomialCriterion
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats, header, names_match, stamp_seconds
@@ -50,7 +53,8 @@ from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MuscleForces
 
 if TYPE_CHECKING:
-    from kinestream.core.muscles.recruitment import Solution
+    from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+    from kinestream.core.muscles.recruitment.solution import Solution
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 OUTPUT_QOS = QoSProfile(
@@ -78,7 +82,7 @@ class MuscleForcesNode(Node):
             **settings,
             actuators=str(self.declare_parameter('actuators', '').value),
             residuals=bool(self.declare_parameter('root_residuals', True).value),
-            criterion=MinMax() if self.method == 'minmax' else Polynomial(p),
+            criterion=MinMax() if self.method == 'minmax' else PolynomialCriterion(p),
             physiology=bool(self.declare_parameter('physiology', True).value),
         )
         multibody = self.optimization.paths.multibody
@@ -118,7 +122,6 @@ class MuscleForcesNode(Node):
             density=density,
             cache=Path(cache) if cache else None,
             workers=workers or None,
-            progress=False,
         )
         self.get_logger().info(
             f'MusIC database {density}: {database.nodes} nodes'
@@ -204,7 +207,7 @@ class MuscleForcesNode(Node):
                 f'(last: {solution.seconds * 1e3:.2f} ms for a {period * 1e3:.2f} ms frame)',
                 throttle_duration_sec=5.0,
             )
-        if solution.status != 'solved':
+        if solution.status != SolverStatus.SOLVED:
             self.get_logger().warning(
                 f't = {t:.3f} s: muscle recruitment {solution.status}',
                 throttle_duration_sec=5.0,
@@ -224,7 +227,7 @@ class MuscleForcesNode(Node):
             actuator_force=floats(solution.actuator_forces),
             coordinate_name=list(self.coordinates),
             overflow=floats(solution.overflow),
-            status=solution.status,
+            status=str(solution.status),
             iterations=solution.iterations,
             solve_time=solution.seconds,
             late_frames=self.late_frames,

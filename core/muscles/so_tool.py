@@ -4,7 +4,7 @@ Coordinates (.mot/.sto) are differentiated (and low-passed if a cutoff is
 given, :func:`kinestream.core.gait.id_tool.smoothed_trajectory`); the joint torques
 of every ``step_interval``-th frame in the time range come from inverse
 dynamics with the external loads; each frame is then recruited by a
-:class:`~kinestream.core.muscles.recruitment.StaticOptimization`.
+:class:`~kinestream.core.muscles.recruitment.optimization.StaticOptimization`.
 """
 
 from __future__ import annotations
@@ -21,14 +21,16 @@ from kinestream.core.model.actuators import read_actuators, root_residuals
 from kinestream.core.model.custom_mat import is_custom_model
 from kinestream.core.model.external_loads import body_loads
 from kinestream.core.model.loading import load_model, load_paths
-from kinestream.core.muscles.recruitment import QUADRATIC, StaticOptimization
+from kinestream.core.muscles.recruitment.criteria import QUADRATIC
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
 
 if TYPE_CHECKING:
     import numpy.typing as npt
 
     from kinestream.core.capture.opensim_files import Table
     from kinestream.core.model.external_loads import ExternalLoads, Interpolation
-    from kinestream.core.muscles.recruitment import Criterion, Recruiter, Solution
+    from kinestream.core.muscles.recruitment.criteria import Criterion
+    from kinestream.core.muscles.recruitment.solution import Recruiter, Solution, SolverStatus
 
     FloatArray = npt.NDArray[np.float64]
 
@@ -43,7 +45,7 @@ class TrialRecruitment:
         activations, forces: (F, M), forces in N.
         actuator_forces: (F, K) N or N m.
         overflow: (F, n) torque neither muscles nor actuators produced.
-        status: per frame, as :class:`~kinestream.core.muscles.recruitment.Solution`.
+        status: per frame, as :class:`~kinestream.core.muscles.recruitment.solution.Solution`.
         seconds: (F,) solve time per frame, moment arms included.
 
     """
@@ -56,7 +58,7 @@ class TrialRecruitment:
     forces: FloatArray
     actuator_forces: FloatArray
     overflow: FloatArray
-    status: tuple[str, ...]
+    status: tuple[SolverStatus, ...]
     seconds: FloatArray
 
 
@@ -102,7 +104,8 @@ def load_static_optimization(
         actuators: an OpenSim force-set .xml of residual and reserve actuators.
         residuals: without ``actuators``, a residual on each coordinate of the
             joint to ground.
-        criterion: :class:`~kinestream.core.muscles.recruitment.Polynomial` or ``MinMax``.
+        criterion: :class:`~kinestream.core.muscles.recruitment.criteria.PolynomialCriterion` or
+            ``MinMax``.
         physiology: rigid-tendon force-length-velocity capacities.
 
     A CusToM model (.mat) without ``actuators`` recruits for the coordinates its

@@ -20,7 +20,7 @@ from kinestream.core.gait.capture_tool import run_capture_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.core.model.loading import load_model
-from kinestream.core.muscles.recruitment import Polynomial
+from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
 from kinestream.core.muscles.so_tool import load_static_optimization, run_static_optimization
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ def test_static_optimization_streamed_equals_offline_and_opensim(
     table = read_table(coordinates)
     assert len(muscles) == len(torques) == len(table.times)
     optimization = load_static_optimization(
-        str(model), actuators=str(actuators), criterion=Polynomial(2.0)
+        str(model), actuators=str(actuators), criterion=PolynomialCriterion(2.0)
     )
     offline = run_static_optimization(
         optimization,

@@ -18,9 +18,11 @@ from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.muscles.music import Music, build_database
+from kinestream.core.muscles.music.build import build_database
+from kinestream.core.muscles.music.recruiter import Music
 from kinestream.core.muscles.paths import MusclePaths, read_muscles
-from kinestream.core.muscles.recruitment import INVALID, SOLVED, StaticOptimization
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.so_tool import run_static_optimization
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.muscle_forces import MuscleForcesNode
@@ -65,9 +67,7 @@ def test_muscle_forces_node_publishes_the_core_solution(
         Parameter('method', value=method),
     ]
     if method == 'music':
-        database = build_database(
-            optimization, density=MUSIC_DENSITY, cache=tmp_path, progress=False
-        )
+        database = build_database(optimization, density=MUSIC_DENSITY, cache=tmp_path)
         recruited = recruit(Music(optimization, database))
         parameters += [
             Parameter('k1', value=MUSIC_DENSITY[0]),
@@ -119,9 +119,9 @@ def test_muscle_forces_node_publishes_the_core_solution(
         wait_for(lambda: len(received) >= len(recruited.times), TIMEOUT, 'every frame solved')
     finally:
         spinner.stop()
-    assert [m.status for m in received].count(INVALID) == 2
+    assert [m.status for m in received].count(SolverStatus.INVALID) == 2
     for k in (bad, untrusted):
-        assert received[k].status == INVALID
+        assert received[k].status == SolverStatus.INVALID
         assert np.isnan(received[k].force).all()
     for k, message in enumerate(received):
         assert message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 == pytest.approx(
@@ -129,7 +129,7 @@ def test_muscle_forces_node_publishes_the_core_solution(
         )
         if k in (bad, untrusted):
             continue
-        assert message.status == SOLVED
+        assert message.status == SolverStatus.SOLVED
         assert message.method == method
         assert list(message.name) == list(node.optimization.names)
         np.testing.assert_allclose(message.force, recruited.forces[k], atol=0.5, rtol=1e-3)
@@ -172,4 +172,4 @@ def test_muscle_forces_node_loses_no_frame_to_a_fast_source(ros_context, trial) 
     node.destroy_node()
     assert len(solved) == frames
     assert node.dropped_frames == 0
-    assert all(m.status == SOLVED for m in solved)
+    assert all(m.status == SolverStatus.SOLVED for m in solved)

@@ -25,7 +25,9 @@ from kinestream.core.model.custom_mat import from_custom_rows, read_custom_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.muscles.paths import MusclePaths
-from kinestream.core.muscles.recruitment import FAILED, Polynomial, StaticOptimization
+from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -313,10 +315,10 @@ def test_custom_tool_muscle_forces_against_customs(trial) -> None:
     tau = leg_torques(model, multibody.coordinates, torques)
     paths = MusclePaths(multibody, model.muscles)
     optimization = StaticOptimization(
-        paths, criterion=Polynomial(3.0), physiology=False, coordinates=paths.crossed()
+        paths, criterion=PolynomialCriterion(3.0), physiology=False, coordinates=paths.crossed()
     )
     solutions = [optimization.solve(q[k], np.zeros(multibody.nq), tau[k]) for k in range(len(q))]
-    assert FAILED not in {s.status for s in solutions}
+    assert SolverStatus.FAILED not in {s.status for s in solutions}
     solved = np.flatnonzero((muscles.MuscleActivations < 1 - 1e-9).all(axis=0))
     assert len(solved) == 80
     ours = np.array([s.activations for s in solutions])[solved]

@@ -16,15 +16,14 @@ from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.muscles.music import (
-    Music,
-    MusicDatabase,
-    build_database,
-    database_key,
-    densities,
-)
+from kinestream.core.muscles.music.build import build_database
+from kinestream.core.muscles.music.cache import database_key
+from kinestream.core.muscles.music.recruiter import Music
+from kinestream.core.muscles.music.storage import MusicDatabase
 from kinestream.core.muscles.paths import MusclePaths, read_muscles
-from kinestream.core.muscles.recruitment import INVALID, SOLVED, Polynomial, StaticOptimization
+from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.so_tool import run_static_optimization
 
 if TYPE_CHECKING:
@@ -41,7 +40,7 @@ def gait(data: Path, tmp_path_factory: pytest.TempPathFactory):
     actuators = read_actuators(folder / 'gait2392_SO_weak_Residual_Actuators.xml')
     cache = tmp_path_factory.mktemp('music')
     optimization = StaticOptimization(paths, actuators)
-    database = build_database(optimization, density=DENSITY, cache=cache, workers=2, progress=False)
+    database = build_database(optimization, density=DENSITY, cache=cache, workers=2)
     kinematics = read_table(folder / 'subject01_walk1_Kinematics.sto')
     loads = read_external_loads(folder / 'foot_floor_loads.xml')
     return paths, actuators, cache, database, kinematics, loads
@@ -69,7 +68,7 @@ def test_music_at_a_grid_node_equals_the_optimisation_it_stored(gait) -> None:
             coefficients, _ = music.optimization.coefficients(q, np.zeros(multibody.nq))
             estimate = music.estimate(q, coefficients, tau)[table.muscles]
             stored = node_problem.solve(q, np.zeros(multibody.nq), tau)
-            assert stored.status == SOLVED
+            assert stored.status == SolverStatus.SOLVED
             expected = stored.activations[table.muscles]
             high = np.array([paths.muscles[m].max_control for m in table.muscles])
             # the estimate is within the activation bounds: the node problem had none above
@@ -98,7 +97,7 @@ def test_music_recruitment_meets_every_torque_near_the_optimum(gait) -> None:
     )
     music = Music(StaticOptimization(paths, actuators), database)
     trial = run_static_optimization(music, kinematics, loads, **window)
-    assert set(trial.status) == {SOLVED}
+    assert set(trial.status) == {SolverStatus.SOLVED}
     for k in range(len(trial.times)):
         coefficients, _ = music.optimization.coefficients(trial.q[k], trial.u[k])
         controls = trial.actuator_forces[k] / music.optimization.actuators.optimal_force
@@ -117,7 +116,7 @@ def test_music_recruitment_meets_every_torque_near_the_optimum(gait) -> None:
 def test_music_database_is_cached_and_keyed_by_settings(gait) -> None:
     paths, actuators, cache, database, _, _ = gait
     optimization = StaticOptimization(paths, actuators)
-    again = build_database(optimization, density=DENSITY, cache=cache, progress=False)
+    again = build_database(optimization, density=DENSITY, cache=cache)
     assert again.from_cache
     assert not database.from_cache
     assert again.seconds == database.seconds > 0
@@ -127,7 +126,7 @@ def test_music_database_is_cached_and_keyed_by_settings(gait) -> None:
         np.testing.assert_array_equal(mine.muscles, theirs.muscles)
     files = sorted(cache.glob('music-*.npz'))
     assert [f.name for f in files] == [f'music-{database.key}.npz']
-    cubic = StaticOptimization(paths, actuators, criterion=Polynomial(3.0))
+    cubic = StaticOptimization(paths, actuators, criterion=PolynomialCriterion(3.0))
     with pytest.raises(ModelError, match='another model, criterion or physiology'):
         Music(cubic, database)
     with pytest.raises(ModelError, match='at least 2'):
@@ -145,10 +144,10 @@ def test_music_database_is_cached_and_keyed_by_settings(gait) -> None:
 def test_music_unreadable_cache_entry_is_built_again(gait, tmp_path: Path) -> None:
     paths, actuators, *_ = gait
     optimization = StaticOptimization(paths, actuators, physiology=False)
-    first = build_database(optimization, density=(2, 2), cache=tmp_path, progress=False)
+    first = build_database(optimization, density=(2, 2), cache=tmp_path)
     entry = tmp_path / f'music-{first.key}.npz'
     entry.write_bytes(entry.read_bytes()[:1000])  # a truncated file
-    again = build_database(optimization, density=(2, 2), cache=tmp_path, progress=False)
+    again = build_database(optimization, density=(2, 2), cache=tmp_path)
     assert not again.from_cache
     assert MusicDatabase.load(entry).from_cache  # replaced by a whole one
 
@@ -182,12 +181,8 @@ def test_music_database_on_one_process_equals_the_pool(gait, tmp_path: Path) -> 
     paths, actuators, *_ = gait
     optimization = StaticOptimization(paths, actuators, physiology=False)
     # (3, 3): the knee's 729 nodes are split among tasks
-    serial = build_database(
-        optimization, density=DENSITY, cache=tmp_path / 'a', workers=1, progress=False
-    )
-    pooled = build_database(
-        optimization, density=DENSITY, cache=tmp_path / 'b', workers=2, progress=False
-    )
+    serial = build_database(optimization, density=DENSITY, cache=tmp_path / 'a', workers=1)
+    pooled = build_database(optimization, density=DENSITY, cache=tmp_path / 'b', workers=2)
     assert serial.key == pooled.key
     for one, other in zip(serial.tables, pooled.tables, strict=True):
         np.testing.assert_array_equal(one.shares, other.shares)
@@ -199,18 +194,9 @@ def test_music_flags_a_nan_frame(gait) -> None:
     n = paths.multibody.nq
     q = np.zeros(n)
     q[3] = np.nan
-    assert music.solve(q, np.zeros(n), np.zeros(n)).status == INVALID
+    assert music.solve(q, np.zeros(n), np.zeros(n)).status == SolverStatus.INVALID
     tau = np.zeros(n)
     tau[10] = np.nan
     solution = music.solve(np.zeros(n), np.zeros(n), tau)
-    assert solution.status == INVALID
+    assert solution.status == SolverStatus.INVALID
     assert np.isnan(solution.forces).all()
-
-
-def test_music_densities_parse() -> None:
-    assert densities('4,6') == (4, 6)
-    assert densities('8') == (8, 8)
-    assert densities('3x5') == (3, 5)
-    for bad in ('1,2,3', '1,4', '0'):
-        with pytest.raises(ValueError, match='give k1,k2'):
-            densities(bad)

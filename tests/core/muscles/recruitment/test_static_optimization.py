@@ -16,14 +16,9 @@ from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.core.muscles.paths import MusclePaths, read_muscles
-from kinestream.core.muscles.recruitment import (
-    INVALID,
-    OVERFLOW,
-    SOLVED,
-    MinMax,
-    Polynomial,
-    StaticOptimization,
-)
+from kinestream.core.muscles.recruitment.criteria import MinMax, PolynomialCriterion
+from kinestream.core.muscles.recruitment.optimization import StaticOptimization
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.so_tool import run_static_optimization
 
 if TYPE_CHECKING:
@@ -58,7 +53,7 @@ def so(data: Path):
 def test_recruitment_matches_opensim_static_optimization(so) -> None:
     paths, _, trial, reference = so
     np.testing.assert_allclose(trial.times, reference.times, atol=1e-9)
-    assert set(trial.status) == {SOLVED}
+    assert set(trial.status) == {SolverStatus.SOLVED}
     expected = np.stack([reference.column(n) for n in paths.names], axis=1)
     rms = np.sqrt(np.mean((trial.forces - expected) ** 2, axis=0))
     peak = np.abs(expected).max(axis=0)
@@ -107,7 +102,7 @@ def test_recruitment_min_max_has_the_least_largest_activation(so) -> None:
     bounds = [(m.min_control, m.max_control) for m in paths.muscles]
     for k in pick:
         solution = optimization.solve(trial.q[k], trial.u[k], trial.tau[k])
-        assert solution.status == SOLVED
+        assert solution.status == SolverStatus.SOLVED
         coefficients, _ = optimization.coefficients(trial.q[k], trial.u[k])
         muscles, others = (
             coefficients[:, : len(paths.muscles)],
@@ -135,7 +130,9 @@ def test_recruitment_large_exponent_approaches_min_max(so) -> None:
     paths, actuators, trial, pick = _frames(so, count=3)
     least = StaticOptimization(paths, actuators, criterion=MinMax())
     exponents = (2.0, 4.0, 8.0, 16.0, 32.0)
-    polynomial = [StaticOptimization(paths, actuators, criterion=Polynomial(p)) for p in exponents]
+    polynomial = [
+        StaticOptimization(paths, actuators, criterion=PolynomialCriterion(p)) for p in exponents
+    ]
     for k in pick:
         frame = trial.q[k], trial.u[k], trial.tau[k]
         target = least.solve(*frame).activations.max()
@@ -153,9 +150,9 @@ def test_recruitment_polynomial_agrees_with_a_general_solver(so, p: float) -> No
     """One leg's block at one frame, against scipy's SLSQP on the same problem."""
     paths, actuators, trial, pick = _frames(so, count=2)
     k = pick[1]
-    optimization = StaticOptimization(paths, actuators, criterion=Polynomial(p))
+    optimization = StaticOptimization(paths, actuators, criterion=PolynomialCriterion(p))
     solution = optimization.solve(trial.q[k], trial.u[k], trial.tau[k])
-    assert solution.status == SOLVED
+    assert solution.status == SolverStatus.SOLVED
     muscles = optimization.coefficients(trial.q[k], trial.u[k])[0][:, : len(paths.muscles)]
     leg = [j for j, c in enumerate(paths.multibody.coordinates) if c.endswith('_r')]
     chosen = np.flatnonzero(np.abs(muscles[leg]).sum(axis=0) > 0)
@@ -187,12 +184,12 @@ def test_recruitment_overflow_beyond_capacity_is_flagged(so) -> None:
     knee = paths.multibody.coordinates.index('knee_angle_r')
     tau[knee] = 5000.0  # far beyond the knee muscles
     solution = optimization.solve(trial.q[k], trial.u[k], tau)
-    assert solution.status == OVERFLOW
+    assert solution.status == SolverStatus.OVERFLOW
     assert solution.overflow[knee] > 1000.0
     others = np.delete(np.arange(paths.multibody.nq), knee)
     assert np.abs(solution.overflow[others]).max() < 1e-3
     # and the next, ordinary frame is solved as usual
-    assert optimization.solve(trial.q[k], trial.u[k], trial.tau[k]).status == SOLVED
+    assert optimization.solve(trial.q[k], trial.u[k], trial.tau[k]).status == SolverStatus.SOLVED
 
 
 def test_recruitment_coordinates_without_muscles_go_to_the_overflow(so) -> None:
@@ -200,7 +197,7 @@ def test_recruitment_coordinates_without_muscles_go_to_the_overflow(so) -> None:
     paths, _, trial, pick = _frames(so, count=1)
     k = pick[0]
     solution = StaticOptimization(paths).solve(trial.q[k], trial.u[k], trial.tau[k])
-    assert solution.status == OVERFLOW
+    assert solution.status == SolverStatus.OVERFLOW
     np.testing.assert_allclose(solution.overflow[:6], trial.tau[k][:6], atol=1e-6)
     np.testing.assert_allclose(solution.overflow[6:], 0.0, atol=1e-6)
 
@@ -214,7 +211,7 @@ def test_recruitment_nan_torque_is_flagged_and_keeps_the_warm_start(so) -> None:
     bad = trial.tau[pick[2]].copy()
     bad[10] = np.nan
     flagged = interrupted.solve(trial.q[pick[2]], trial.u[pick[2]], bad)
-    assert flagged.status == INVALID
+    assert flagged.status == SolverStatus.INVALID
     assert np.isnan(flagged.forces).all()
     k = pick[2]
     np.testing.assert_allclose(
@@ -238,7 +235,7 @@ def test_recruitment_min_max_degenerate_programme_ends(so) -> None:
     tau = np.zeros(n)
     tau[paths.multibody.coordinates.index('lumbar_extension')] = 100.0
     solution = optimization.solve(np.zeros(n), np.zeros(n), tau)
-    assert solution.status == SOLVED
+    assert solution.status == SolverStatus.SOLVED
     coefficients, _ = optimization.coefficients(np.zeros(n), np.zeros(n))
     row = coefficients[paths.multibody.coordinates.index('lumbar_extension')]
     assert row @ solution.activations == pytest.approx(100.0, abs=1e-6)
@@ -247,7 +244,7 @@ def test_recruitment_min_max_degenerate_programme_ends(so) -> None:
 def test_recruitment_rejects_bad_settings(so) -> None:
     paths, _, _, _ = so
     with pytest.raises(ModelError, match='exponent'):
-        StaticOptimization(paths, criterion=Polynomial(0.5))
+        StaticOptimization(paths, criterion=PolynomialCriterion(0.5))
     plain = tuple(replace(m, curves=None) for m in paths.muscles)
     with pytest.raises(ModelError, match='no force-length-velocity curves'):
         StaticOptimization(MusclePaths(paths.multibody, plain))

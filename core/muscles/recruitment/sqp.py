@@ -1,0 +1,82 @@
+"""The polynomial criterion ``sum |x|^p`` (p >= 1) by sequential quadratic programming.
+
+Each step minimises the second-order model of J at the iterate on the
+(linear) constraints, one quadratic programme of the block; a backtracking
+(Armijo) line search on J along the step keeps every iterate feasible, so J
+decreases monotonically from the p = 2 solution it starts at.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinestream.core.muscles.recruitment.solution import SolverStatus
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from kinestream.core.muscles.recruitment.programme import Programme
+
+    FloatArray = npt.NDArray[np.float64]
+
+MAX_STEPS = 50  # SQP steps
+TINY = 1e-6  # smallest |x| in J's derivatives, and the shortest line-search step
+ARMIJO = 1e-4  # sufficient decrease of the line search, relative to the slope
+STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
+
+
+def sequential(
+    programme: Programme,
+    coefficients: FloatArray,
+    target: FloatArray,
+    bounds: FloatArray,
+    p: float,
+) -> tuple[FloatArray, SolverStatus, int]:
+    """Minimise sum |x|^p on a block's programme: (z, status, iterations).
+
+    A step whose quadratic programme fails ends the iteration at the last
+    (feasible) iterate.
+
+    Args:
+        programme: the block's programme (its z = x and any overflow variables).
+        coefficients: (E, V) the equations' coefficients.
+        target: (E,) their right-hand side, N m or N.
+        bounds: (V, 2) lower and upper bounds of x.
+        p: the exponent, at least 1.
+
+    """
+    z, status, total = programme.least_squares(coefficients, target, bounds)
+    if status != SolverStatus.SOLVED:
+        return z, status, total
+    decision = slice(0, programme.variables)
+    penalty = programme.linear()
+    for _ in range(MAX_STEPS):
+        magnitude = np.maximum(np.abs(z[decision]), TINY)
+        scale = float(np.sum(magnitude**p))  # J at z: the QP stays well scaled for large p
+
+        def cost(x: FloatArray, scale: float = scale) -> float:
+            return float(np.sum(np.abs(x[decision]) ** p) / scale + penalty @ x)
+
+        gradient = np.zeros_like(z)
+        hessian = np.zeros_like(z)
+        gradient[decision] = p * magnitude ** (p - 1) * np.sign(z[decision]) / scale
+        hessian[decision] = p * (p - 1) * magnitude ** (p - 2) / scale
+        candidate, status, iterations = programme.solve(
+            hessian, gradient - hessian * z + penalty, coefficients, target, bounds
+        )
+        total += iterations
+        if status != SolverStatus.SOLVED:
+            # HiGHS can cycle on a degenerate step (overflow's exact penalty): the last
+            # iterate is feasible and no worse than the p = 2 start; it stands
+            break
+        direction = candidate - z
+        now, slope = cost(z), float((gradient + penalty) @ direction)
+        step = 1.0
+        while step > TINY and cost(z + step * direction) > now + ARMIJO * step * slope:
+            step *= 0.5
+        z = z + step * direction
+        if np.abs(step * direction[decision]).max() < STEP_TOLERANCE:
+            break
+    return z, SolverStatus.SOLVED, total
