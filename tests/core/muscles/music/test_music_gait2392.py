@@ -16,7 +16,7 @@ from kinestream.core.model.actuators import read_actuators
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
-from kinestream.core.muscles.music.build import build_database
+from kinestream.core.muscles.music.build import CHUNK, Job, Layout, _solve_tasks, build_database
 from kinestream.core.muscles.music.cache import database_key
 from kinestream.core.muscles.music.recruiter import Music
 from kinestream.core.muscles.music.storage import MusicDatabase
@@ -200,3 +200,38 @@ def test_music_flags_a_nan_frame(gait) -> None:
     solution = music.solve(np.zeros(n), np.zeros(n), tau)
     assert solution.status == SolverStatus.INVALID
     assert np.isnan(solution.forces).all()
+
+
+def test_music_build_reports_its_progress(gait, tmp_path: Path) -> None:
+    paths, actuators, *_ = gait
+    optimization = StaticOptimization(paths, actuators, physiology=False)
+    calls: list[tuple[int, int]] = []
+    database = build_database(
+        optimization, density=(2, 2), cache=tmp_path, workers=2, progress=lambda *c: calls.append(c)
+    )
+    solved = [done for done, _ in calls]
+    assert {total for _, total in calls} == {database.nodes}
+    assert solved == sorted(set(solved))  # nodes solved so far, increasing
+    assert solved[-1] == database.nodes
+    assert len(calls) == sum(-(-int(np.prod(t.shape)) // CHUNK) for t in database.tables)
+    calls.clear()
+    again = build_database(
+        optimization, density=(2, 2), cache=tmp_path, progress=lambda *c: calls.append(c)
+    )
+    assert again.from_cache
+    assert calls == []
+
+
+def test_music_build_raises_what_a_worker_raised(gait) -> None:
+    paths, actuators, *_ = gait
+    optimization = StaticOptimization(paths, actuators, physiology=False)
+    nowhere = Layout(
+        coordinate=paths.multibody.nq,  # no such coordinate
+        axes=np.array([0]),
+        grids=(np.array([0.0, 1.0]),),
+        muscles=np.array([0]),
+    )
+    job = Job.of(optimization, [nowhere], 100.0)
+    for workers in (1, 2):
+        with pytest.raises(IndexError):
+            _solve_tasks(job, [(0, 0, 2)], workers=workers, done=lambda _: None)
