@@ -53,9 +53,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinestream.core.bag.cdr import deserialize
-from kinestream.core.bag.reader import header_seconds, read_decoded, read_messages
+from kinestream.core.bag.reader import read_decoded, read_messages
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.capture.opensim_files import read_table
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.custom_tool import compare_to_custom
 from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
@@ -109,7 +110,7 @@ def compare(bag: str, reference: str) -> float:
     rows = []
     for message in read_messages(bag, topics=[TORQUES]):
         state = deserialize(message.data, 'sensor_msgs/msg/JointState')
-        t = state.header.stamp.sec + state.header.stamp.nanosec * 1e-9
+        t = stamp_seconds(state.header)
         row = int(np.argmin(np.abs(table.times - t)))
         if abs(table.times[row] - t) < 1e-4:  # noqa: PLR2004 - OpenSim rounds its times
             rows.append((row, state))
@@ -145,11 +146,11 @@ def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) 
     torques = [m for _, _, m in read_decoded(args.record, topics=[TORQUES])]
     muscles = [m for _, _, m in read_decoded(args.record, topics=[MUSCLES])]
     custom = read_custom_model(Path(args.custom_results).parent / 'BiomechanicalModel.mat')
-    times = np.array([header_seconds(m) for m in torques])
+    times = np.array([stamp_seconds(m.header) for m in torques])
     names: list[str] = list(muscles[0].name) if muscles else []
     forces = None
     if muscles:
-        by_time = {round(header_seconds(m), 6): np.asarray(m.force) for m in muscles}
+        by_time = {round(stamp_seconds(m.header), 6): np.asarray(m.force) for m in muscles}
         forces = np.stack([by_time.get(round(t, 6), np.full(len(names), np.nan)) for t in times])
     comparison = compare_to_custom(
         args.custom_results,

@@ -42,8 +42,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
-from kinestream.nodes.joint_messages import stamp_seconds
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import AnalogFrame, MuscleForces, RideSafety
 

@@ -37,12 +37,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.kinematics import InverseKinematics, StreamingInverseKinematics
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
+from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MarkerFrame

@@ -28,11 +28,6 @@ def header(seconds: float, frame_id: str) -> Header:
     return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
 
 
-def stamp_seconds(message_header: Header) -> float:
-    """Seconds of a header's stamp."""
-    return float(message_header.stamp.sec + message_header.stamp.nanosec * 1e-9)
-
-
 def floats(values: FloatArray | Sequence[float]) -> array[float]:
     """A float64[] message field from an array (rclpy takes array('d') fastest)."""
     return array('d', np.asarray(values, dtype=np.float64).tolist())

@@ -3,7 +3,8 @@
 Subscribes ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics)
 and ``dynamics/joint_torques`` (sensor_msgs/JointState efforts); the two are
 paired by stamp, in the order they come (a replay that loops or seeks back
-repeats stamps: each pass pairs with its own), and each pair is recruited by
+repeats stamps: each pass pairs with its own;
+:class:`kinestream.core.muscles.pairing.StampPairing`), and each pair is recruited by
 static optimisation (:class:`kinestream.core.muscles.recruitment.StaticOptimization`). Publishes
 ``muscles/forces`` (kinestream_msgs/MuscleForces): forces, activations,
 actuator use, overflow, solver status and solve time, with running counts
@@ -29,22 +30,22 @@ holds it already.
 from __future__ import annotations
 
 import sys
-from collections import deque
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from kinestream.core.capture.timeline import to_ns
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
 from kinestream.core.muscles.music import DEFAULT_DENSITY, Music, build_database
+from kinestream.core.muscles.pairing import StampPairing
 from kinestream.core.muscles.recruitment import MinMax, Polynomial, StaticOptimization
 from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import floats, header, names_match, stamp_seconds
+from kinestream.nodes.joint_messages import floats, header, names_match
 from kinestream.nodes.model_parameters import model_settings
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MuscleForces
@@ -57,10 +58,8 @@ OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
 )
 METHODS = ('polynomial', 'minmax', 'music')
-PENDING = 100_000  # unpaired frames kept per input at most (memory); see _partner
 KINEMATICS = 'kinematics/joint_kinematics'
 TORQUES = 'dynamics/joint_torques'
-M = TypeVar('M', JointKinematics, JointState)  # a message of either input
 
 
 class MuscleForcesNode(Node):
@@ -87,13 +86,10 @@ class MuscleForcesNode(Node):
             self.recruiter = self._music()
         self.coordinates = multibody.coordinates
         self.actuator_names = self.optimization.actuators.names
-        # each input's messages still without their partner, oldest first, with their stamps (ns)
-        self._kinematics: deque[tuple[int, JointKinematics]] = deque()
-        self._torques: deque[tuple[int, JointState]] = deque()
+        self._pairing: StampPairing[JointKinematics, JointState] = StampPairing()
         self._last_stamp: float | None = None
         self.frames = 0
         self.late_frames = 0
-        self.dropped_frames = 0
         self._publisher = self.create_publisher(MuscleForces, 'muscles/forces', OUTPUT_QOS)
         self._gate = SubscriberGate(
             self,
@@ -130,60 +126,35 @@ class MuscleForcesNode(Node):
         )
         return Music(self.optimization, database)
 
+    @property
+    def dropped_frames(self) -> int:
+        """Torque frames dropped so far: their kinematics never came, or not of the model."""
+        return self._pairing.dropped
+
     def _on_kinematics(self, message: JointKinematics) -> None:
         if not names_match(self, KINEMATICS, message.name, self.coordinates):
             return
-        stamp = to_ns(stamp_seconds(message.header))
-        torques = self._partner(self._torques, stamp)
-        if torques is None:
-            self._kinematics.append((stamp, message))
-            if len(self._kinematics) > PENDING:
-                self._kinematics.popleft()
-            return
-        self._kinematics.clear()  # older, and their torques never came: let go
-        self._solve(message, torques)
+        dropped = self.dropped_frames
+        pair = self._pairing.add_kinematics(stamp_seconds(message.header), message)
+        self._said_dropped(dropped)
+        if pair is not None:
+            self._solve(*pair)
 
     def _on_torques(self, message: JointState) -> None:
         if not names_match(self, TORQUES, message.name, self.coordinates):
-            self.dropped_frames += 1
+            self._pairing.refuse()
             return
-        stamp = to_ns(stamp_seconds(message.header))
-        kinematics = self._partner(self._kinematics, stamp)
-        if kinematics is None:
-            self._torques.append((stamp, message))
-            if len(self._torques) > PENDING:
-                self._drop(1)
-            return
-        self._drop(len(self._torques))  # older, and their kinematics never came
-        self._solve(kinematics, message)
+        dropped = self.dropped_frames
+        pair = self._pairing.add_torques(stamp_seconds(message.header), message)
+        self._said_dropped(dropped)
+        if pair is not None:
+            self._solve(*pair)
 
-    def _partner(self, waiting: deque[tuple[int, M]], stamp: int) -> M | None:
-        """The oldest message of ``waiting`` stamped ``stamp``, taken, with those before it.
-
-        Both streams come in the replay's order, so what came before a frame's
-        partner will never get its own: kinematics are let go, torques dropped and
-        counted. A stamp the replay repeats (a loop, a seek back) pairs in order,
-        pass with pass. A consumer slower than a rate-0 replay only makes frames
-        wait, it loses none of them.
-        """
-        match = next((k for k, (s, _) in enumerate(waiting) if s == stamp), None)
-        if match is None:
-            return None
-        if waiting is self._torques:
-            self._drop(match)
-        else:
-            for _ in range(match):
-                waiting.popleft()
-        return waiting.popleft()[1]
-
-    def _drop(self, count: int) -> None:
-        """Drop the ``count`` oldest torques still waiting: their kinematics never came."""
-        for _ in range(count):
-            self._torques.popleft()
-            self.dropped_frames += 1
+    def _said_dropped(self, before: int) -> None:
+        """Say each torque frame dropped since there were ``before``: no kinematics came."""
+        for dropped in range(before + 1, self.dropped_frames + 1):
             self.get_logger().warning(
-                f'{TORQUES}: {self.dropped_frames} frames dropped so far '
-                '(no kinematics of the same stamp)',
+                f'{TORQUES}: {dropped} frames dropped so far (no kinematics of the same stamp)',
                 throttle_duration_sec=5.0,
             )
 

@@ -71,13 +71,14 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
 from kinestream.core.ride.envelope import EAGER_2016
 from kinestream.core.ride.fitness import SOURCE_ENVELOPE
 from kinestream.core.ride.monitor import SIDES, STALE_AFTER, Level, SafetyMonitor, Status
 from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import header, stamp_seconds
+from kinestream.nodes.joint_messages import header
 from kinestream.nodes.spin import run_node
 from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus, RideSafety

@@ -24,10 +24,11 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from kinestream.core.capture.messages import skeleton_view
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.skeleton import skeleton_lines, skeleton_pairs
 from kinestream.nodes.gate import SubscriberGate
-from kinestream.nodes.joint_messages import names_match, stamp_seconds
+from kinestream.nodes.joint_messages import names_match
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.spin import run_node
 

@@ -136,11 +136,6 @@ def read_messages(
             yield RawMessage(channel.topic, message.log_time, message.data, message.publish_time)
 
 
-def header_seconds(message: Any) -> float:  # noqa: ANN401 - a decoded message with a header
-    """The header stamp of a decoded (rosbags or mcap-ros2) message, s."""
-    return float(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
-
-
 def _decoder(file: Path, channel: Channel, schema: Schema | None) -> Callable[[bytes], Any]:
     """The decoder of a channel's messages, from the schema recorded with them.
 

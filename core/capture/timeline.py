@@ -1,8 +1,9 @@
-"""Pacing of a replay: when, on the wall clock, an item of a recorded timeline is due."""
+"""The capture timeline: replay pacing on the wall clock, ROS stamps to and from seconds."""
 
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 
 class Schedule:
@@ -44,3 +45,26 @@ def to_ns(seconds: float) -> int:
 def sec_nanosec(seconds: float) -> tuple[int, int]:
     """(sec, nanosec) of a ROS time at ``seconds``, nanosec in [0, 1e9)."""
     return divmod(to_ns(seconds), NS)
+
+
+class _Time(Protocol):
+    """A builtin_interfaces/Time: ``sec`` s and ``nanosec`` ns after it."""
+
+    @property
+    def sec(self) -> int: ...
+
+    @property
+    def nanosec(self) -> int: ...
+
+
+class Stamped(Protocol):
+    """A std_msgs/Header, as rclpy builds it or a bag reader decodes it: its ``stamp``."""
+
+    @property
+    def stamp(self) -> _Time:
+        """The time the header stamps."""
+
+
+def stamp_seconds(header: Stamped) -> float:
+    """Seconds of a header's stamp (the reader of every stamp: nodes, bags, reports)."""
+    return float(header.stamp.sec + header.stamp.nanosec * 1e-9)

@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinestream.core.bag.reader import bag_info, header_seconds, read_decoded
+from kinestream.core.bag.reader import bag_info, read_decoded
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import BagError
 
 if TYPE_CHECKING:
@@ -66,7 +67,7 @@ def write_table(
 def _stamp(message: Any, log_time: int) -> float:  # noqa: ANN401 - a decoded message
     header = getattr(message, 'header', None)
     if header is not None and hasattr(header, 'stamp'):
-        return header_seconds(message)
+        return stamp_seconds(header)
     return log_time * 1e-9
 
 

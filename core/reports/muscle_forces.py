@@ -18,7 +18,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from kinestream.core.bag.cdr import deserialize
-from kinestream.core.bag.reader import header_seconds, read_messages
+from kinestream.core.bag.reader import read_messages
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import BagError
 from kinestream.core.reports.info import runs
 
@@ -78,7 +79,7 @@ def read_muscle_forces(bag: Path, *, topic: str = TOPIC) -> MuscleRecording:
     return MuscleRecording(
         method=str(messages[0].method),
         names=names,
-        times=np.array([header_seconds(m) for m in messages]),
+        times=np.array([stamp_seconds(m.header) for m in messages]),
         forces=np.array([m.force for m in messages], dtype=np.float64).reshape(-1, len(names)),
         activations=np.array([m.activation for m in messages], dtype=np.float64).reshape(
             -1, len(names)

@@ -29,8 +29,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from kinestream.core.bag.reader import bag_info, header_seconds, read_decoded, read_messages
+from kinestream.core.bag.reader import bag_info, read_decoded, read_messages
 from kinestream.core.bag.summary import bag_summary
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import BagError
 from kinestream.core.reports.info import runs, stream_stats
 
@@ -73,7 +74,7 @@ def markers_section(bag: Path, out: Path) -> Section | None:
         return None
     labels = list(frames[0].labels)
     valid = np.array([np.asarray(f.valid, dtype=bool) for f in frames])
-    times = np.array([header_seconds(f) for f in frames])
+    times = np.array([stamp_seconds(f.header) for f in frames])
     figure = Figure(figsize=(12, 0.12 * len(labels) + 1.8), layout='constrained')
     ax = figure.subplots()
     ax.imshow(
@@ -113,7 +114,7 @@ def kinematics_section(bag: Path, out: Path) -> Section | None:
             ax.text(0.5, 0.5, 'not recorded', transform=ax.transAxes, ha='center')
             continue
         names = list(messages[0].name)
-        times = np.array([header_seconds(m) for m in messages])
+        times = np.array([stamp_seconds(m.header) for m in messages])
         values = np.array([getattr(m, field) for m in messages], dtype=np.float64)
         for k, name in enumerate(names):
             ax.plot(times, values[:, k], linewidth=0.8, label=name)
@@ -132,7 +133,7 @@ def ride_section(bag: Path, out: Path) -> Section | None:
     verdicts = [v for v in _messages(bag, '/ride/safety') if not v.stale]
     if not verdicts:
         return None
-    times = np.array([header_seconds(v) for v in verdicts])
+    times = np.array([stamp_seconds(v.header) for v in verdicts])
     force = np.array([v.acceleration for v in verdicts], dtype=np.float64)
     # each side's allowed level for its binding exposure (the envelope's line now)
     allowed = np.array(

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinestream.core.bag.cdr import deserialize
-from kinestream.core.bag.reader import header_seconds, read_messages
+from kinestream.core.bag.reader import read_messages
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import BagError
 from kinestream.core.ride.mechanism import COORDINATES, DRIVEN_INDEX
 
@@ -85,9 +86,9 @@ def read_ride(bag: Path) -> RideRecording:
             msg = f'{bag}: {JOINTS}: joints {tuple(message.name)}, expected {COORDINATES}'
             raise BagError(msg)
     return RideRecording(
-        joint_times=np.array([header_seconds(m) for m in joints]),
+        joint_times=np.array([stamp_seconds(m.header) for m in joints]),
         q=np.array([m.position for m in joints], dtype=np.float64).reshape(-1, len(COORDINATES)),
-        accel_times=np.array([header_seconds(m) for m in accels]),
+        accel_times=np.array([stamp_seconds(m.header) for m in accels]),
         force=np.array(
             [[m.accel.linear.x, m.accel.linear.y, m.accel.linear.z] for m in accels],
             dtype=np.float64,

@@ -16,12 +16,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.monitor import SafetyMonitor
 from kinestream.core.ride.parameters import STANDARD_GRAVITY, load_winx
 from kinestream.core.ride.session import ride_stream
 from kinestream.launch.ride import RATE_0_SILENCE, stale_after
-from kinestream.nodes.joint_messages import header, stamp_seconds
+from kinestream.nodes.joint_messages import header
 from kinestream.nodes.ride_replay import RideReplay
 from kinestream.nodes.ride_safety import RideSafetyNode
 from kinestream_msgs.msg import RideSafety
