@@ -52,17 +52,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinestream.core.bag.cdr import deserialize
-from kinestream.core.bag.reader import read_decoded, read_messages
 from kinestream.core.capture.c3d import read_c3d
-from kinestream.core.capture.opensim_files import read_table
-from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
-from kinestream.core.gait.custom_tool import compare_to_custom
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
 from kinestream.core.gait.plates import parse_assignment
-from kinestream.core.model.calibration import calibrate_scaled
-from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
+from kinestream.core.model.calibration import calibrate_custom_legs
+from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.custom_mat import is_custom_model, read_custom_model
 from kinestream.core.model.loading import (
     CUSTOM,
@@ -72,11 +66,11 @@ from kinestream.core.model.loading import (
     muscle_physiology,
     save_calibration,
 )
-from kinestream.core.model.multibody import build_multibody
 from kinestream.core.muscles.emg import emg_channels
 from kinestream.core.muscles.music import DEFAULT_DENSITY, build_database, densities
 from kinestream.core.muscles.recruitment import Polynomial
 from kinestream.core.muscles.so_tool import load_static_optimization
+from kinestream.core.reports.comparison import compare_to_custom_results, compare_torques
 from kinestream.launch.muscle_report import report
 from kinestream.launch.processes import (
     Wiring,
@@ -104,64 +98,25 @@ WITHIN = 0.05  # of CusToM's peak force, RMS: the issue's measure
 MUSCLE_METHODS = ('polynomial', 'minmax', 'music')
 
 
-def compare(bag: str, reference: str) -> float:
-    """Print the largest torque difference per coordinate to ``reference``; the largest of all."""
-    table = read_table(reference)
-    rows = []
-    for message in read_messages(bag, topics=[TORQUES]):
-        state = deserialize(message.data, 'sensor_msgs/msg/JointState')
-        t = stamp_seconds(state.header)
-        row = int(np.argmin(np.abs(table.times - t)))
-        if abs(table.times[row] - t) < 1e-4:  # noqa: PLR2004 - OpenSim rounds its times
-            rows.append((row, state))
-    if not rows:
+def print_comparison(bag: str, reference: str) -> None:
+    """Print the largest torque difference per coordinate to ``reference``, and of all."""
+    comparison = compare_torques(bag, reference)
+    if comparison is None:
         print(f'{reference}: no frame in common with the recording')
-        return float('nan')
-    names = list(rows[0][1].name)
-    unknown = sum(not np.isfinite(state.effort).all() for _, state in rows)
-    worst = 0.0
-    print(f'largest difference to {reference} over {len(rows) - unknown} frames:')
-    for i, name in enumerate(names):
-        column = next((c for c in (f'{name}_moment', f'{name}_force') if c in table.columns), None)
-        if column is None:
-            continue
-        error = float(
-            np.nanmax(
-                [
-                    abs(state.effort[i] - table.data[row, table.columns.index(column)])
-                    for row, state in rows
-                ]
-            )
-        )
-        worst = max(worst, error)
+        return
+    frames = comparison.frames - comparison.unknown
+    print(f'largest difference to {reference} over {frames} frames:')
+    for name, error in comparison.errors.items():
         print(f'  {name:<20} {error:10.4f}')
-    if unknown:
-        print(f'{unknown} frames with NaN torques (invalid kinematics) left out')
-    print(f'largest torque difference: {worst:.4f} N m (N)')
-    return worst
+    if comparison.unknown:
+        print(f'{comparison.unknown} frames with NaN torques (invalid kinematics) left out')
+    print(f'largest torque difference: {comparison.worst:.4f} N m (N)')
 
 
 def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) -> None:
     """The recorded leg torques and muscle forces against CusToM's own results of the trial."""
-    torques = [m for _, _, m in read_decoded(args.record, topics=[TORQUES])]
-    muscles = [m for _, _, m in read_decoded(args.record, topics=[MUSCLES])]
-    custom = read_custom_model(Path(args.custom_results).parent / 'BiomechanicalModel.mat')
-    times = np.array([stamp_seconds(m.header) for m in torques])
-    names: list[str] = list(muscles[0].name) if muscles else []
-    forces = None
-    if muscles:
-        by_time = {round(stamp_seconds(m.header), 6): np.asarray(m.force) for m in muscles}
-        forces = np.stack([by_time.get(round(t, 6), np.full(len(names), np.nan)) for t in times])
-    comparison = compare_to_custom(
-        args.custom_results,
-        custom,
-        model=load_model(**model_settings(args, model)),
-        times=times,
-        coordinates=list(torques[0].name),
-        tau=np.stack([m.effort for m in torques]),
-        muscles=names,
-        forces=forces,
-        rate=1.0 / float(np.median(np.diff(times))),
+    comparison, with_muscles = compare_to_custom_results(
+        args.record, args.custom_results, model=load_model(**model_settings(args, model))
     )
     frames, solved = comparison.frames
     print(f"against CusToM's results in {args.custom_results} ({frames} frames):")
@@ -172,7 +127,7 @@ def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) 
             for name, value in zip(comparison.joints, comparison.torques, strict=True)
         )
     )
-    if forces is not None:
+    if with_muscles:
         within = int((comparison.forces <= WITHIN).sum())
         print(
             f'  muscle forces on the {solved} frames CusToM solved: {within} of '
@@ -210,37 +165,26 @@ def node_model(args: argparse.Namespace) -> Iterator[dict[str, object]]:
 
 def calibrate(args: argparse.Namespace, path: Path) -> None:
     """Calibrate CusToM's legs on the C3D capture into the calibration file ``path``."""
-    capture = read_c3d(args.c3d)
-
-    def build(scales: dict[str, float]) -> InverseKinematics:
-        model = custom_leg_model(args.tables, height=args.height, mass=args.mass, scales=scales)
-        markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
-        return InverseKinematics(build_multibody(model), markers, capture.markers.labels)
-
-    nominal = build({})
-    axes = calibration_axes(args.tables)
-    free = np.stack([axes[name] for name in nominal.used])
-    frames = capture.markers.positions[:: args.calibration_step]
-    q0 = nominal.initial_guess(frames[0][nominal.columns])
-    result = calibrate_scaled(build, SEGMENTS, frames, q0, free_axes=free)
+    calibration = calibrate_custom_legs(
+        args.tables,
+        read_c3d(args.c3d).markers,
+        height=args.height,
+        mass=args.mass,
+        step=args.calibration_step,
+    )
+    result = calibration.scaled
     print(
-        f'calibration on {len(frames)} frames: RMS marker residual '
+        f'calibration on {calibration.frames} frames: RMS marker residual '
         f'{result.rms_nominal * 1e3:.1f} mm '
         f'nominal, {result.markers.rms_after * 1e3:.1f} mm calibrated; segment factors '
         + ', '.join(f'{k} {v:.3f}' for k, v in result.scales.items())
     )
-    calibrated = build(result.scales)
-    bodies = {
-        m.name: m.body
-        for m in custom_leg_model(args.tables, height=args.height, mass=args.mass).markers
-    }
-    locations = dict(zip(calibrated.used, result.markers.locations, strict=True))
     save_calibration(
         path,
         height=args.height,
         mass=args.mass,
         scales=result.scales,
-        markers={name: (bodies[name], location) for name, location in locations.items()},
+        markers=calibration.markers,
     )
 
 
@@ -472,7 +416,7 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
         wiring=wiring,
     )
     if code == 0 and args.compare:
-        compare(args.record, args.compare)
+        print_comparison(args.record, args.compare)
     if code == 0 and args.custom_results:
         print_custom_comparison(args, model)
     if code == 0 and args.report:

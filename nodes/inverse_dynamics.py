@@ -51,10 +51,8 @@ from kinestream.core.gait.dynamics import inverse_dynamics
 from kinestream.core.gait.plate_buffer import PlateBuffer, Realigned
 from kinestream.core.gait.plates import (
     PlateSamples,
-    assign_by_proximity,
-    external_force,
     parse_assignment,
-    plate_force,
+    plate_forces,
     reference_point,
 )
 from kinestream.core.model.external_loads import (
@@ -72,7 +70,7 @@ from kinestream_msgs.msg import ForcePlate, ForcePlateFrame, JointKinematics
 if TYPE_CHECKING:
     from kinestream.core.gait.dynamics import BodyLoad
     from kinestream.core.gait.plate_buffer import Release
-    from kinestream.core.model.external_loads import ExternalForce, LoadSamples
+    from kinestream.core.model.external_loads import ExternalForce
 
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 OUTPUT_QOS = QoSProfile(
@@ -281,32 +279,6 @@ class InverseDynamicsNode(Node):
         )
         return np.full(self.multibody.nq, np.nan)
 
-    def _forces(
-        self, t: float, q: np.ndarray, merged: list[PlateSamples]
-    ) -> tuple[list[LoadSamples], list[str]]:
-        """The forces of the plates around ``t`` s, and the plates without samples on both sides.
-
-        Expected are the ExternalForces of ``loads``, or the assigned plates; with
-        automatic assignment, any plate (an unloaded one is assigned to no body).
-        """
-        assignment = (
-            assign_by_proximity(merged, t, self.multibody.body_origins(q, self.feet))
-            if self.auto
-            else self.assignment
-        )
-        forces = [
-            external_force(p, self._external[p.name])
-            if p.name in self._external
-            else plate_force(p, assignment[p.name])
-            for p in merged
-            if p.name in assignment
-        ]
-        # plates whose samples reach both sides of t (the others contribute no load at t)
-        present = {p.name for p in merged if p.times[0] <= t <= p.times[-1]}
-        expected = self._external or ({} if self.auto else self.assignment)
-        absent = [name for name in expected if name not in present]
-        return forces, absent if present else ['every plate']
-
     def _solve(self, ready: Release[JointKinematics]) -> None:
         message, t = ready.frame, ready.stamp
         self._solved = t
@@ -322,7 +294,13 @@ class InverseDynamicsNode(Node):
         else:
             loads: list[BodyLoad] = []
             if ready.covered and self._use_plates:
-                forces, absent = self._forces(t, q[0], ready.plates)
+                forces, absent = plate_forces(
+                    ready.plates,
+                    t,
+                    assignment=self.assignment,
+                    external=self._external,
+                    feet=self.multibody.body_origins(q[0], self.feet) if self.auto else None,
+                )
                 loads, _ = applied_loads(
                     forces, np.array([t]), multibody=self.multibody, q=q, interpolation='linear'
                 )

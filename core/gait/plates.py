@@ -126,6 +126,46 @@ def external_force(plate: PlateSamples, external: ExternalForce) -> LoadSamples:
     )
 
 
+def plate_forces(
+    plates: Sequence[PlateSamples],
+    time: float,
+    *,
+    assignment: Mapping[str, str],
+    external: Mapping[str, ExternalForce],
+    feet: Mapping[str, FloatArray] | None = None,
+) -> tuple[list[LoadSamples], list[str]]:
+    """The forces of the plates at ``time`` s, and the expected plates without samples around it.
+
+    Args:
+        plates: each plate's samples around ``time``.
+        time: the kinematic frame's time, s.
+        assignment: plate name to body (ignored with ``feet``).
+        external: the ExternalForces of an ExternalLoads file, by name: those plates
+            are applied as OpenSim applies them (:func:`external_force`).
+        feet: automatic assignment: each loaded plate to the nearest of these
+            bodies' (3,) ground-frame origins, m (:func:`assign_by_proximity`).
+
+    Returns:
+        The plates' forces, and the names of the expected plates (the ExternalForces,
+        else the assigned plates; with automatic assignment, none) whose samples do
+        not reach both sides of ``time``: ``['every plate']`` when none does.
+
+    """
+    bodies = assign_by_proximity(plates, time, feet) if feet is not None else assignment
+    forces = [
+        external_force(p, external[p.name])
+        if p.name in external
+        else plate_force(p, bodies[p.name])
+        for p in plates
+        if p.name in bodies
+    ]
+    # plates whose samples reach both sides of the time (the others contribute no load at it)
+    present = {p.name for p in plates if p.times[0] <= time <= p.times[-1]}
+    expected = external or ({} if feet is not None else assignment)
+    absent = [name for name in expected if name not in present]
+    return forces, absent if present else ['every plate']
+
+
 def plate_loads(
     plates: Sequence[PlateSamples], assignment: Mapping[str, str], times: FloatArray
 ) -> list[BodyLoad]:

@@ -7,6 +7,8 @@ positions given the segment poses, with a regularisation toward the nominal
 placement and a bound on the displacement (CusToM: 0.05 m per axis). Step (2)
 has a closed form: for a marker with nominal placement p0 and free axes E,
 d = E^T sum_f R_f^T (x_f - t_f - R_f p0) / (F + lambda F), then clipped.
+With segment length factors searched around it (:func:`calibrate_scaled`),
+it calibrates CusToM's legs on a capture (:func:`calibrate_custom_legs`).
 """
 
 from __future__ import annotations
@@ -17,12 +19,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.model.custom import SEGMENTS, calibration_axes, custom_leg_model
+from kinestream.core.model.multibody import build_multibody
+
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
+    from pathlib import Path
 
     import numpy.typing as npt
 
-    from kinestream.core.gait.kinematics import InverseKinematics
+    from kinestream.core.capture.records import Markers
 
     FloatArray = npt.NDArray[np.float64]
     BoolArray = npt.NDArray[np.bool_]
@@ -189,3 +196,49 @@ def calibrate_scaled(
     ik = build(scales)
     final = calibrate_markers(ik, positions, q0, free_axes=free_axes)
     return ScaledCalibration(scales=scales, markers=final, rms_nominal=rms_nominal)
+
+
+@dataclass(frozen=True, slots=True)
+class LegCalibration:
+    """CusToM's legs calibrated on a capture (:func:`calibrate_custom_legs`).
+
+    Attributes:
+        frames: capture frames calibrated on.
+        scaled: the segment length factors and marker calibration.
+        markers: each calibrated marker's body and (3,) placement in it, m.
+
+    """
+
+    frames: int
+    scaled: ScaledCalibration
+    markers: dict[str, tuple[str, FloatArray]]
+
+
+def calibrate_custom_legs(
+    tables: Path | str, markers: Markers, *, height: float, mass: float, step: int
+) -> LegCalibration:
+    """CusToM's legs of the ``tables`` folder for a subject of ``height`` m and ``mass`` kg.
+
+    Calibrated (:func:`calibrate_scaled`, the markers along their axes of
+    leg_markers.csv) on every ``step``-th frame of a capture's ``markers``.
+    """
+
+    def build(scales: dict[str, float]) -> InverseKinematics:
+        model = custom_leg_model(tables, height=height, mass=mass, scales=scales)
+        model_markers = [ModelMarker(m.name, m.body, m.location) for m in model.markers]
+        return InverseKinematics(build_multibody(model), model_markers, markers.labels)
+
+    nominal = build({})
+    axes = calibration_axes(tables)
+    free = np.stack([axes[name] for name in nominal.used])
+    frames = markers.positions[::step]
+    q0 = nominal.initial_guess(frames[0][nominal.columns])
+    result = calibrate_scaled(build, SEGMENTS, frames, q0, free_axes=free)
+    calibrated = build(result.scales)
+    bodies = {m.name: m.body for m in custom_leg_model(tables, height=height, mass=mass).markers}
+    locations = dict(zip(calibrated.used, result.markers.locations, strict=True))
+    return LegCalibration(
+        frames=len(frames),
+        scaled=result,
+        markers={name: (bodies[name], location) for name, location in locations.items()},
+    )

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from kinestream.core.errors import ModelError
-from kinestream.core.gait.plates import PlateSamples, parse_assignment, plate_loads, reference_point
+from kinestream.core.gait.plates import (
+    PlateSamples,
+    parse_assignment,
+    plate_forces,
+    plate_loads,
+    reference_point,
+)
+from kinestream.core.model.external_loads import ExternalForce
 
 
 def test_plates_assignment_parsing() -> None:
@@ -74,3 +81,54 @@ def test_plates_automatic_assignment_matches_the_workshop(data) -> None:
         feet = multibody.body_origins(q[i], ['LFoot', 'RFoot'])
         seen |= set(assign_by_proximity(samples, capture.frame_times[i], feet).items())
     assert seen == {('1', 'LFoot'), ('2', 'RFoot')}
+
+
+def _plate(name: str, times: list[float], cop: list[float] | None = None) -> PlateSamples:
+    n = len(times)
+    force = np.tile([0.0, 0.0, 500.0], (n, 1))
+    return PlateSamples(
+        name,
+        np.array(times),
+        force,
+        np.zeros((n, 3)),
+        np.zeros(3),
+        cop=np.tile(cop if cop is not None else [np.nan] * 3, (n, 1)),
+        free_moment=np.zeros((n, 3)),
+    )
+
+
+def test_plates_forces_of_assigned_plates_and_the_absent_ones() -> None:
+    plates = [_plate('1', [0.0, 0.01]), _plate('2', [0.02, 0.03]), _plate('9', [0.0, 0.01])]
+    assignment = {'1': 'LFoot', '2': 'RFoot'}
+    forces, absent = plate_forces(plates, 0.005, assignment=assignment, external={})
+    assert [f.external.body for f in forces] == ['LFoot', 'RFoot']  # '9' has no body
+    assert absent == ['2']  # its samples do not reach back to 0.005 s
+    _, absent = plate_forces(plates[1:2], 0.005, assignment=assignment, external={})
+    assert absent == ['every plate']
+
+
+def test_plates_forces_auto_assigned_to_the_nearest_foot() -> None:
+    plates = [_plate('1', [0.0, 0.01], cop=[0.9, 0.0, 0.0]), _plate('2', [0.0, 0.01])]
+    feet = {'LFoot': np.zeros(3), 'RFoot': np.array([1.0, 0.0, 0.0])}
+    forces, absent = plate_forces(plates, 0.005, assignment={'1': 'LFoot'}, external={}, feet=feet)
+    assert [(f.external.name, f.external.body) for f in forces] == [('1', 'RFoot')]
+    assert absent == []  # none expected: '2' is unloaded, assigned to no body
+
+
+def test_plates_forces_of_external_forces_at_their_point() -> None:
+    external = ExternalForce(
+        name='right',
+        body='calcn_r',
+        force_frame='ground',
+        point_frame='ground',
+        force='ground_force_v',
+        point='ground_force_p',
+        torque='ground_torque_',
+    )
+    plates = [_plate('right', [0.0, 0.01], cop=[0.3, 0.0, 0.1])]
+    forces, absent = plate_forces(
+        plates, 0.005, assignment={'right': 'calcn_r'}, external={'right': external}
+    )
+    assert forces[0].external is external
+    np.testing.assert_array_equal(forces[0].point, [[0.3, 0.0, 0.1]] * 2)  # the COP, not (0, 0, 0)
+    assert absent == []
