@@ -22,6 +22,7 @@ import numpy as np
 
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.graph import ANALOGS, MARKERS, MOCAP_STATUS, PLATES
 from kinestream.launch.processes import NodeProcesses
 
 ROOT = Path(__file__).parents[1]
@@ -36,6 +37,7 @@ import sys, time
 import rclpy
 from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
 from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.graph import ANALOGS, MARKERS, MOCAP_STATUS, PLATES
 from kinestream.core.capture import messages as m
 from kinestream_msgs.msg import MarkerFrame, ForcePlateFrame, AnalogFrame
 from visualization_msgs.msg import MarkerArray
@@ -73,7 +75,7 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
             'recorder',
             {
                 'output': str(bag),
-                'finish_on_status': '/mocap/replay_status',
+                'finish_on_status': MOCAP_STATUS.name,
                 'log_time': 'receive',
             },
         )
@@ -92,12 +94,11 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
     if code:
         msg = f'graph run {index} failed with exit code {code}'
         raise RuntimeError(msg)
-    times = [m.log_time for m in read_messages(bag) if m.topic == '/mocap/markers']
+    times = [m.log_time for m in read_messages(bag) if m.topic == MARKERS.name]
     n_frames = read_c3d(C3D).n_frames * PASSES
     counts = bag_info(bag).message_counts
     dropped = sum(
-        max(0, n_frames - counts.get(t, 0))
-        for t in ('/mocap/markers', '/mocap/force_plates', '/mocap/analogs')
+        max(0, n_frames - counts.get(t, 0)) for t in (MARKERS.name, PLATES.name, ANALOGS.name)
     )
     return (len(times) - 1) / ((times[-1] - times[0]) / 1e9), n_frames, dropped
 

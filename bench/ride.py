@@ -36,6 +36,7 @@ import numpy as np
 
 from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import read_messages
+from kinestream.core.graph import SAFETY
 from kinestream.core.ride.dynamics import Stabilisation, inverse_dynamics, simulate
 from kinestream.core.ride.envelope import EAGER_2016, evaluate
 from kinestream.core.ride.fitness import envelope_fitness, source_fitness
@@ -170,8 +171,7 @@ def node_section() -> None:
             print(f'   ride.py failed ({code})')
             return
         verdicts = [
-            deserialize(raw.data, 'kinestream_msgs/msg/RideSafety')
-            for raw in read_messages(bag, topics=['/ride/safety'])
+            deserialize(raw.data, SAFETY.type) for raw in read_messages(bag, topics=[SAFETY.name])
         ]
     processing = np.array([v.processing_time for v in verdicts if not v.stale])
     stale = sum(v.stale for v in verdicts)

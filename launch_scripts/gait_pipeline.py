@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinestream.core import graph
 from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import header_seconds, read_decoded, read_messages
 from kinestream.core.capture.c3d import read_c3d
@@ -78,7 +79,6 @@ from kinestream.core.muscles.recruitment import Polynomial
 from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.launch.muscle_report import report
 from kinestream.launch.processes import (
-    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
@@ -88,17 +88,8 @@ if TYPE_CHECKING:
     from collections.abc import Iterator
 
 DATA = Path(os.environ.get('KINESTREAM_DATA', Path(__file__).parents[1].parent / 'shared' / 'data'))
-TORQUES = '/dynamics/joint_torques'
-RESIDUALS = '/dynamics/residuals'
-KINEMATICS = '/kinematics/joint_kinematics'
-STATES = '/kinematics/joint_states'
-SKELETON = '/kinematics/skeleton'
-MARKERS = '/mocap/markers'
-PLATES = '/mocap/force_plates'
-ANALOGS = '/mocap/analogs'
-ENVELOPES = '/emg/envelopes'
-MUSCLES = '/muscles/forces'
-DIAGNOSTICS = '/diagnostics'
+TORQUES = graph.TORQUES.name
+MUSCLES = graph.MUSCLES.name
 WITHIN = 0.05  # of CusToM's peak force, RMS: the issue's measure
 MUSCLE_METHODS = ('polynomial', 'minmax', 'music')
 
@@ -393,16 +384,6 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
         'inverse_dynamics': {**model, **assignment},
         'skeleton': dict(model),  # the model's segments, for 3-D views
     }
-    # what each node takes and gives: every node waits for the graph's takers of its topics
-    wiring = {
-        'inverse_dynamics': Wiring(
-            node='inverse_dynamics',
-            subscribes=(KINEMATICS, PLATES),
-            publishes=(TORQUES, RESIDUALS),
-        ),
-        'skeleton': Wiring(node='skeleton', subscribes=(STATES,), publishes=(SKELETON,)),
-    }
-    derived = [TORQUES, RESIDUALS]
     if args.muscles:
         extra['muscle_forces'] = {
             **model,
@@ -411,16 +392,10 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
             'actuators': args.actuators,
             'physiology': muscle_physiology(args.model),
         }
-        wiring['muscle_forces'] = Wiring(
-            node='muscle_forces', subscribes=(KINEMATICS, TORQUES), publishes=(MUSCLES,)
-        )
         if args.muscles == 'music':
             extra['muscle_forces'] |= {'k1': args.density[0], 'k2': args.density[1]}
             prepare_music(args, model)
-        derived.append(MUSCLES)
     if args.coordinates:
-        source = KINEMATICS
-        module, status = 'coordinates_replay', '/kinematics/replay_status'
         parameters: dict[str, object] = {
             'file': args.coordinates,
             'model': args.model,
@@ -428,48 +403,26 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
             'loads': args.loads,
             'cutoff': args.cutoff,
         }
-        wiring[module] = Wiring(node='coordinate_replay', publishes=(STATES, KINEMATICS, PLATES))
-        streamed = [PLATES]
     else:
         extra['inverse_kinematics'] = {**model, 'window': args.window, 'ik_setup': args.ik_setup}
-        wiring['inverse_kinematics'] = Wiring(
-            node='inverse_kinematics', subscribes=(MARKERS,), publishes=(STATES, KINEMATICS)
-        )
-        source = f'{MARKERS}-{args.window - 1}'
-        derived += [KINEMATICS, STATES]
-        module, status = 'replay', '/mocap/replay_status'
         parameters = {
             'file': args.trc or args.c3d,
             'grf': args.grf,
             'loads': '' if args.c3d else args.loads,
             'viz_rate': 0.0,
         }
-        wiring[module] = Wiring(node='mocap_replay', publishes=(MARKERS, PLATES, ANALOGS))
-        streamed = [MARKERS, PLATES]
         if args.c3d and has_emg(Path(args.c3d)):
             # live EMG envelopes, beside the predicted activations; the raw EMG recorded too
             extra['emg_envelope'] = {}
-            wiring['emg_envelope'] = Wiring(
-                node='emg_envelope', subscribes=(ANALOGS,), publishes=(ENVELOPES,)
-            )
-            derived.append(ENVELOPES)
-            streamed.append(ANALOGS)
-    code = run_stream_graph(
-        args,
-        module=module,
-        parameters=parameters,
-        status_topic=status,
-        recorder={
-            # the pipeline's own topics only: nothing else on the domain gets into the bag
-            # with the nodes' diagnostics: a flagged frame is said in the bag too
-            'topics': sorted(
-                {*derived, *streamed, status, KINEMATICS, STATES, SKELETON, DIAGNOSTICS}
-            ),
-            'finish_derived': [f'{topic}={source}' for topic in derived],
-        },
-        nodes=extra,
-        wiring=wiring,
+    # the pipeline's own topics only are recorded: nothing else on the domain gets into the
+    # bag; with the nodes' diagnostics: a flagged frame is said in the bag too
+    pipeline = graph.gait_graph(
+        coordinates=bool(args.coordinates),
+        window=args.window,
+        muscles=bool(args.muscles),
+        emg='emg_envelope' in extra,
     )
+    code = run_stream_graph(args, graph=pipeline, parameters=parameters, nodes=extra)
     if code == 0 and args.compare:
         compare(args.record, args.compare)
     if code == 0 and args.custom_results:

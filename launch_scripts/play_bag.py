@@ -13,14 +13,12 @@ import argparse
 import sys
 
 from kinestream.core.bag.reader import bag_info
+from kinestream.core.graph import Topic, playback_graph
 from kinestream.launch.processes import (
-    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
 )
-
-STATUS_TOPIC = '/player/status'
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,18 +32,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_stream_arguments(parser, argv)
     # an empty list has no type on the command line: topics only when given
     topics = {'topics': args.topics} if args.topics else {}
-    recorded = args.topics or [t.name for t in bag_info(args.bag).topics]
+    # the played topics only: nothing else on the domain gets into the bag
+    wanted = {t if t.startswith('/') else f'/{t}' for t in args.topics}  # the root namespace
+    played = [
+        Topic(name=t.name, type=t.type)
+        for t in bag_info(args.bag).topics
+        if not wanted or t.name in wanted
+    ]
     return run_stream_graph(
         args,
-        module='player',
+        graph=playback_graph(played),
         parameters={
             'bag': args.bag,
             **topics,
         },
-        status_topic=STATUS_TOPIC,
-        # the played topics only: nothing else on the domain gets into the bag
-        recorder={'topics': recorded},
-        wiring={'player': Wiring(node='player', publishes=tuple(recorded))},
     )
 
 

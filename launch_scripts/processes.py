@@ -16,11 +16,11 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Self
 
 from kinestream.core.bag.summary import bag_summary
+from kinestream.core.graph import RECORDER
 from kinestream.nodes.network import DISCOVERY_RANGES, network_environment
 
 if TYPE_CHECKING:
@@ -28,33 +28,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
     from types import TracebackType
 
-RECORDER = 'recorder'
-
-
-@dataclass(frozen=True, slots=True)
-class Wiring:
-    """A node's place in a graph: its name, and the topics (fully qualified) it takes and gives."""
-
-    node: str
-    subscribes: tuple[str, ...] = ()
-    publishes: tuple[str, ...] = ()
-
-
-def wait_nodes(process: str, graph: Mapping[str, Wiring]) -> list[str]:
-    """``topic=node,...``: for each topic of ``process``, the other nodes of ``graph`` that take it.
-
-    What the node waits for before it publishes (:mod:`kinestream.nodes.gate`):
-    its own graph, by name, so that a viewer subscribed first changes nothing.
-    """
-    entries = []
-    for topic in graph[process].publishes:
-        takers = sorted(
-            w.node for name, w in graph.items() if name != process and topic in w.subscribes
-        )
-        if takers:
-            entries.append(f'{topic}={",".join(takers)}')
-    return entries
-
+    from kinestream.core.graph import Graph
 
 STOP_TIMEOUT = 10.0  # s
 PR_SET_PDEATHSIG = 1  # prctl option, <linux/prctl.h>
@@ -235,56 +209,65 @@ def parse_stream_arguments(parser: ArgumentParser, argv: list[str] | None) -> Na
 def run_stream_graph(
     args: Namespace,
     *,
-    module: str,
-    parameters: dict[str, object],
-    status_topic: str,
-    recorder: Mapping[str, object] | None = None,
+    graph: Graph,
+    parameters: Mapping[str, object],
     nodes: Mapping[str, Mapping[str, object]] | None = None,
-    wiring: Mapping[str, Wiring] | None = None,
 ) -> int:
-    """Run a streaming node (``replay``, ``player``), with a recorder when ``args.record``.
+    """Run the streamer of ``graph`` (``replay``, ``player``) and its nodes, and a recorder.
 
-    With a recording, the graph is done when the recorder has every message the
-    streamer reports and has closed the bag; without, when the streamer finishes.
-    ``nodes`` are more node modules to run meanwhile (module: parameters).
-    ``wiring``: what the streamer and each of ``nodes`` publish and take (the
-    recorder takes the topics it records); each node then waits, before it
-    publishes, for the nodes of the graph that take its topics, by name.
-    Returns the exit code (130 on Ctrl-C) and prints the bag summary when asked.
+    The recorder, with ``args.record``, takes what :meth:`Graph.recorded` says,
+    on the streamer's status and :meth:`Graph.finish_derived`: the graph is done
+    when it has every message the streamer reports and has closed the bag;
+    without a recording, when the streamer finishes. ``parameters``: the
+    streamer's; ``nodes``: those of the graph's other nodes (process: parameters).
+    Each node waits, before it publishes, for the nodes of the graph that take
+    its topics, by name (:meth:`Graph.wait_nodes`). Returns the exit code (130
+    on Ctrl-C) and prints the bag summary when asked.
+
+    Raises:
+        ValueError: ``nodes`` names a process the graph does not have.
+
     """
-    graph = dict(wiring or {})
-    if args.record and recorder is not None:
-        topics = recorder.get('topics', ())
-        assert isinstance(topics, (list, tuple))  # the launch scripts give a list
-        graph[RECORDER] = Wiring(node=RECORDER, subscribes=tuple(str(t) for t in topics))
+    given = dict(nodes or {})
+    unknown = set(given) - {n.process for n in graph.nodes}
+    if unknown:
+        msg = f'parameters of {", ".join(sorted(unknown))}: no such node in the graph'
+        raise ValueError(msg)
+    recorded = graph.with_recorder() if args.record else graph
 
     def waits(process: str) -> dict[str, object]:
-        entries = wait_nodes(process, graph) if process in graph else []
+        entries = recorded.wait_nodes(process)
         return {'wait_nodes': entries} if entries else {}
 
+    module = graph.streamer.process
     streamer = {
-        'wait_for_subscribers': 1 if args.record and module not in graph else 0,
         **parameters,
         **waits(module),
         'rate': args.rate,
         'loop': args.loop,
         'exit_on_finish': not args.record and not args.loop,
     }
+    derived = graph.finish_derived()
     with NodeProcesses(discovery_range=args.discovery_range) as processes:
         try:
             if args.record:
                 processes.start(
-                    'recorder',
-                    'recorder',
+                    RECORDER,
+                    RECORDER,
                     {
                         'output': args.record,
-                        'finish_on_status': status_topic,
+                        'finish_on_status': graph.status.name,
                         'max_bag_size': args.max_bag_size,
-                        **(recorder or {}),
+                        'topics': [t.name for t in graph.recorded()],
+                        **({'finish_derived': derived} if derived else {}),
                     },
                 )
-            for name, node_parameters in (nodes or {}).items():
-                processes.start(name, name, {**node_parameters, **waits(name)})
+            for node in graph.nodes:
+                processes.start(
+                    node.process,
+                    node.process,
+                    {**given.get(node.process, {}), **waits(node.process)},
+                )
             if args.dashboard:
                 processes.start('dashboard', 'dashboard', {'port': args.dashboard})
             if args.foxglove:

@@ -12,21 +12,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from kinestream.core.graph import capture_graph
 from kinestream.launch.processes import (
-    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
 )
-
-MOCAP_TOPICS = [
-    '/mocap/markers',
-    '/mocap/force_plates',
-    '/mocap/analogs',
-    '/mocap/rotations',
-    '/mocap/events',
-    '/mocap/markers_viz',
-]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_stream_arguments(parser, argv)
     return run_stream_graph(
         args,
-        module='replay',
+        # the replay's own topics only: nothing else on the domain gets into the bag
+        graph=capture_graph(),
         parameters={
             'file': args.c3d,
             'grf': args.grf,
@@ -53,10 +45,6 @@ def main(argv: list[str] | None = None) -> int:
             'first_frame': args.first_frame,
             'last_frame': args.last_frame,
         },
-        status_topic='/mocap/replay_status',
-        # the replay's own topics only: nothing else on the domain gets into the bag
-        recorder={'topics': [*MOCAP_TOPICS, '/mocap/replay_status']},
-        wiring={'replay': Wiring(node='mocap_replay', publishes=tuple(MOCAP_TOPICS))},
     )
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from kinestream.core.bag.reader import bag_info
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import MUSCLES
 from kinestream.core.reports.session import Section, write_session_report
 from kinestream.launch.muscle_report import (
     add_model_arguments,
@@ -28,8 +29,6 @@ from kinestream.launch.muscle_report import (
     print_comparisons,
     report,
 )
-
-MUSCLES = '/muscles/forces'
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     comparisons = []
 
     def muscles(out: Path) -> list[Section]:
-        if MUSCLES not in bag_info(args.bag).message_counts:
+        if MUSCLES.name not in bag_info(args.bag).message_counts:
             return []
         figure = out / 'muscles.png'
         comparisons.extend(

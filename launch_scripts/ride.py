@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import ride_graph
 from kinestream.core.ride.monitor import SIDES, STALE_AFTER
 from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.profiles import sampled_jets, times
@@ -42,14 +43,11 @@ from kinestream.core.ride.recording import read_ride
 from kinestream.core.ride.report import ride_report
 from kinestream.core.ride.seat import seat_motion
 from kinestream.launch.processes import (
-    Wiring,
     add_stream_arguments,
     parse_stream_arguments,
     run_stream_graph,
 )
 
-RIDE_TOPICS = ['/ride/joint_states', '/ride/seat_accel', '/ride/seat_pose']
-DERIVED = ['/ride/safety', '/diagnostics']
 STALE_SAMPLES = 3.0  # below real time: the limit is at least three samples' wall time
 RATE_0_SILENCE = 10.0  # s: the watchdog's limit at rate 0, over a heartbeat period
 
@@ -133,9 +131,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error('--duration and --period must be positive')
     if args.record and Path(args.record).exists():
         parser.error(f'--record {args.record}: exists already (a recording is never overwritten)')
+    # the monitor (and the recorder) on every topic before the first sample
     code = run_stream_graph(
         args,
-        module='ride_replay',
+        graph=ride_graph(),
         parameters={
             'ride': args.ride,
             'params': args.params,
@@ -143,24 +142,12 @@ def main(argv: list[str] | None = None) -> int:
             'duration': args.duration,
             'period': args.period,
         },
-        status_topic='/ride/replay_status',
-        recorder={
-            'topics': [*RIDE_TOPICS, *DERIVED, '/ride/replay_status'],
-            'finish_derived': ['/ride/safety=/ride/seat_accel'],
-        },
         nodes={
             'ride_safety': {
                 'period': args.period,
                 'envelope': args.envelope,
                 'stale_after': stale_after(args.rate, args.period),
             }
-        },
-        # the monitor (and the recorder) on every topic before the first sample
-        wiring={
-            'ride_replay': Wiring(node='ride_replay', publishes=tuple(RIDE_TOPICS)),
-            'ride_safety': Wiring(
-                node='ride_safety', subscribes=('/ride/seat_accel',), publishes=tuple(DERIVED)
-            ),
         },
     )
     if code == 0 and args.record:

@@ -32,6 +32,7 @@ from kinestream.core.capture.opensim_files import grf_force_plates, read_table
 from kinestream.core.capture.records import Capture, Markers
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.id_tool import smoothed_trajectory
+from kinestream.core.graph import KINEMATICS, KINEMATICS_STATUS, PLATES, STATES
 from kinestream.core.model.external_loads import (
     external_force_plates,
     load_samples,
@@ -40,10 +41,10 @@ from kinestream.core.model.external_loads import (
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
+from kinestream.nodes.qos_profiles import stream_profile
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    data_qos,
     run_stream_node,
 )
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
@@ -79,11 +80,9 @@ class CoordinateReplay(StreamingNode):
         if not np.isfinite(self.q).all():
             msg = f'{file}: NaN or infinite coordinates'
             raise KinestreamError(msg)
-        qos = data_qos(options.rate)
-        self._states = self.create_publisher(JointState, 'kinematics/joint_states', qos)
-        self._kinematics = self.create_publisher(
-            JointKinematics, 'kinematics/joint_kinematics', qos
-        )
+        qos = stream_profile(options.rate)
+        self._states = self.create_publisher(JointState, STATES.relative, qos)
+        self._kinematics = self.create_publisher(JointKinematics, KINEMATICS.relative, qos)
         self._capture: Capture | None = None
         self._plates = None
         if grf or loads:
@@ -106,7 +105,7 @@ class CoordinateReplay(StreamingNode):
                 else grf_force_plates(read_table(grf), self.times),
                 analogs=None,
             )
-            self._plates = self.create_publisher(ForcePlateFrame, 'mocap/force_plates', qos)
+            self._plates = self.create_publisher(ForcePlateFrame, PLATES.relative, qos)
         publishers: list[Publisher[Any]] = [self._states, self._kinematics]
         if self._plates is not None:
             publishers.append(self._plates)
@@ -117,7 +116,7 @@ class CoordinateReplay(StreamingNode):
             emit=self._frame,
             publishers=publishers,
             options=options,
-            status_topic='kinematics/replay_status',
+            status_topic=KINEMATICS_STATUS.relative,
         )
         self.get_logger().info(
             f'{file}: {len(self.times)} frames of {self.multibody.nq} coordinates'

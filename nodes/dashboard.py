@@ -39,11 +39,12 @@ from typing import TYPE_CHECKING, Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import DIAGNOSTICS, ENVELOPES, MUSCLES, SAFETY, STATES, TORQUES, VIEWER
 from kinestream.nodes.joint_messages import stamp_seconds
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import AnalogFrame, MuscleForces, RideSafety
 
@@ -57,9 +58,6 @@ FILES = {
     '/uPlot.iife.min.js': ('uPlot.iife.min.js', 'text/javascript; charset=utf-8'),
     '/uPlot.min.css': ('uPlot.min.css', 'text/css; charset=utf-8'),
 }
-QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 RESTART = 1.0  # s: stamps going back by more than this start a new run
 CLIENT_QUEUE = 100  # pushes a browser may fall behind before it is let go
 CLIENT_TIMEOUT = 10.0  # s a browser's socket may take no data before it is let go
@@ -127,16 +125,13 @@ class DashboardNode(Node):
         self.state: dict[str, Any] = {'level': None, 'message': 'no verdict yet', 'samples': 0}
         self._browsers: list[queue.Queue[str | None]] = []
         self.connections_ended = 0  # browsers' connections that ended (served or let go)
-        self.create_subscription(RideSafety, '/ride/safety', self._on_safety, QOS)
-        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QOS)
-        self.create_subscription(
-            JointState, '/kinematics/joint_states', self._joints('angles', 'position'), QOS
-        )
-        self.create_subscription(
-            JointState, '/dynamics/joint_torques', self._joints('torques', 'effort'), QOS
-        )
-        self.create_subscription(MuscleForces, '/muscles/forces', self._on_muscles, QOS)
-        self.create_subscription(AnalogFrame, '/emg/envelopes', self._on_emg, QOS)
+        qos = qos_profile(VIEWER)
+        self.create_subscription(RideSafety, SAFETY.name, self._on_safety, qos)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics, qos)
+        self.create_subscription(JointState, STATES.name, self._joints('angles', 'position'), qos)
+        self.create_subscription(JointState, TORQUES.name, self._joints('torques', 'effort'), qos)
+        self.create_subscription(MuscleForces, MUSCLES.name, self._on_muscles, qos)
+        self.create_subscription(AnalogFrame, ENVELOPES.name, self._on_emg, qos)
         self.create_timer(push_period, self._push)
         try:
             handler = type('Handler', (_Handler,), {'node': self})

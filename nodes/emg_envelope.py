@@ -20,19 +20,15 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import ANALOGS, ENVELOPES, INPUT
 from kinestream.core.muscles.emg import LiveEnvelope, emg_channels
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import AnalogFrame
-
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 
 
 class EmgEnvelopeNode(Node):
@@ -46,14 +42,18 @@ class EmgEnvelopeNode(Node):
         self._columns: list[int] | None = None
         self._labels: list[str] = []
         self._envelope: LiveEnvelope | None = None
-        self._publisher = self.create_publisher(AnalogFrame, 'emg/envelopes', OUTPUT_QOS)
+        self._publisher = self.create_publisher(
+            AnalogFrame, ENVELOPES.relative, qos_profile(ENVELOPES.qos)
+        )
         self._gate = SubscriberGate(
             self,
             [self._publisher],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(AnalogFrame, 'mocap/analogs', self._on_analogs, INPUT_QOS)
+        self.create_subscription(
+            AnalogFrame, ANALOGS.relative, self._on_analogs, qos_profile(INPUT)
+        )
 
     def _start(self, message: AnalogFrame) -> None:
         labels = list(message.labels)

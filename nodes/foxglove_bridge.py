@@ -29,7 +29,7 @@ from kinestream.core.bag.topics import header_stamp_ns
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
-from kinestream.nodes.qos import recording_qos
+from kinestream.nodes.qos_profiles import recording_qos
 from kinestream.nodes.spin import run_node
 
 if TYPE_CHECKING:

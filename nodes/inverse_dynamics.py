@@ -53,9 +53,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core import graph
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.dynamics import inverse_dynamics
 from kinestream.core.gait.plates import (
@@ -75,6 +75,7 @@ from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, joint_state, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
@@ -82,13 +83,9 @@ if TYPE_CHECKING:
     from kinestream.core.gait.dynamics import BodyLoad
     from kinestream.core.model.external_loads import ExternalForce, LoadSamples
 
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 PLATE_HISTORY = 120.0  # s of plate samples kept at most (all passes) ahead of the frames to solve
 NEAR = 0.05  # s: plate frames this close to a kinematic frame are merged to interpolate at it
-KINEMATICS = 'kinematics/joint_kinematics'
+KINEMATICS = graph.KINEMATICS.relative
 AUTO = 'auto'  # plates: each loaded plate to the foot nearest its centre of pressure
 DIAGNOSTIC_NAME = 'kinestream/inverse_dynamics'
 STOPPED_PERIODS = 1.5  # sample periods without a sample after which the plates stopped
@@ -161,22 +158,30 @@ class InverseDynamicsNode(Node):
         # the residual loads: the coordinates of the joint(s) between ground and the model
         root = [c.name for j in osim.joints if j.parent.body == 'ground' for c in j.coordinates]
         self._root = [self.multibody.coordinates.index(c) for c in root]
-        self._torques = self.create_publisher(JointState, 'dynamics/joint_torques', OUTPUT_QOS)
-        self._residuals = self.create_publisher(JointState, 'dynamics/residuals', OUTPUT_QOS)
+        self._torques = self.create_publisher(
+            JointState, graph.TORQUES.relative, qos_profile(graph.TORQUES.qos)
+        )
+        self._residuals = self.create_publisher(
+            JointState, graph.RESIDUALS.relative, qos_profile(graph.RESIDUALS.qos)
+        )
         self._gate = SubscriberGate(
             self,
             [self._torques, self._residuals],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, graph.DIAGNOSTICS.relative, qos_profile(graph.DIAGNOSTICS.qos)
+        )
         self._diagnostics_period = float(self.declare_parameter('diagnostics_period', 1.0).value)
         self._diagnosed = -np.inf  # when the diagnostics were last published (monotonic)
         self.create_timer(self._diagnostics_period, self._publish_diagnostics)
-        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
+        self.create_subscription(
+            JointKinematics, KINEMATICS, self._on_kinematics, qos_profile(graph.INPUT)
+        )
         if self._use_plates:
             self.create_subscription(
-                ForcePlateFrame, 'mocap/force_plates', self._on_plates, INPUT_QOS
+                ForcePlateFrame, graph.PLATES.relative, self._on_plates, qos_profile(graph.INPUT)
             )
         self.create_timer(0.05, self._on_timer)
 

@@ -34,23 +34,19 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.kinematics import InverseKinematics, StreamingInverseKinematics
+from kinestream.core.graph import INPUT, KINEMATICS, MARKERS, STATES
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MarkerFrame
-
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 
 
 def parse_weights(entries: list[str]) -> dict[str, float]:
@@ -91,9 +87,9 @@ class InverseKinematicsNode(Node):
         self._last_stamp = -np.inf  # the newest marker frame's stamp, s
         self.frames = 0
         self.invalid_frames = 0
-        self._states = self.create_publisher(JointState, 'kinematics/joint_states', OUTPUT_QOS)
+        self._states = self.create_publisher(JointState, STATES.relative, qos_profile(STATES.qos))
         self._kinematics = self.create_publisher(
-            JointKinematics, 'kinematics/joint_kinematics', OUTPUT_QOS
+            JointKinematics, KINEMATICS.relative, qos_profile(KINEMATICS.qos)
         )
         self._gate = SubscriberGate(
             self,
@@ -101,7 +97,9 @@ class InverseKinematicsNode(Node):
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(MarkerFrame, 'mocap/markers', self._on_markers, INPUT_QOS)
+        self.create_subscription(
+            MarkerFrame, MARKERS.relative, self._on_markers, qos_profile(INPUT)
+        )
 
     def _prepare(self, message: MarkerFrame) -> StreamingInverseKinematics:
         labels = tuple(message.labels)
@@ -119,7 +117,7 @@ class InverseKinematicsNode(Node):
                 self.get_logger().warning(f'model marker {name} is not in mocap/markers; ignored')
             for name in ik.unknown:
                 self.get_logger().warning(
-                    f'mocap/markers label {name} is not a model marker; ignored'
+                    f'{MARKERS.relative} label {name} is not a model marker; ignored'
                 )
             self._stream = StreamingInverseKinematics(ik, message.rate, window=self._window)
         return self._stream
@@ -133,7 +131,7 @@ class InverseKinematicsNode(Node):
                 self._stream.ik, message.rate, window=self._window
             )
             self.get_logger().info(
-                f'mocap/markers: stamps went back from {self._last_stamp:.3f} to {t:.3f} s '
+                f'{MARKERS.relative}: stamps went back from {self._last_stamp:.3f} to {t:.3f} s '
                 '(a loop or a seek back): inverse kinematics started afresh',
                 throttle_duration_sec=5.0,
             )

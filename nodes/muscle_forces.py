@@ -35,9 +35,9 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from kinestream.core import graph
 from kinestream.core.capture.timeline import to_ns
 from kinestream.core.errors import KinestreamError
 from kinestream.core.muscles.music import DEFAULT_DENSITY, Music, build_database
@@ -46,20 +46,17 @@ from kinestream.core.muscles.so_tool import load_static_optimization
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats, header, names_match, stamp_seconds
 from kinestream.nodes.model_parameters import model_settings
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import JointKinematics, MuscleForces
 
 if TYPE_CHECKING:
     from kinestream.core.muscles.recruitment import Solution
 
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 METHODS = ('polynomial', 'minmax', 'music')
 PENDING = 100_000  # unpaired frames kept per input at most (memory); see _partner
-KINEMATICS = 'kinematics/joint_kinematics'
-TORQUES = 'dynamics/joint_torques'
+KINEMATICS = graph.KINEMATICS.relative
+TORQUES = graph.TORQUES.relative
 M = TypeVar('M', JointKinematics, JointState)  # a message of either input
 
 
@@ -94,15 +91,19 @@ class MuscleForcesNode(Node):
         self.frames = 0
         self.late_frames = 0
         self.dropped_frames = 0
-        self._publisher = self.create_publisher(MuscleForces, 'muscles/forces', OUTPUT_QOS)
+        self._publisher = self.create_publisher(
+            MuscleForces, graph.MUSCLES.relative, qos_profile(graph.MUSCLES.qos)
+        )
         self._gate = SubscriberGate(
             self,
             [self._publisher],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(JointKinematics, KINEMATICS, self._on_kinematics, INPUT_QOS)
-        self.create_subscription(JointState, TORQUES, self._on_torques, INPUT_QOS)
+        self.create_subscription(
+            JointKinematics, KINEMATICS, self._on_kinematics, qos_profile(graph.INPUT)
+        )
+        self.create_subscription(JointState, TORQUES, self._on_torques, qos_profile(graph.INPUT))
 
     def _music(self) -> Music:
         """MusIC over this node's optimisation, its database built or read from the cache."""

@@ -23,16 +23,17 @@ from collections import Counter
 from typing import TYPE_CHECKING, Any
 
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, HistoryPolicy
 
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import PLAYER_STATUS
+from kinestream.nodes.bag_qos import qos_from_dict
 from kinestream.nodes.interfaces import message_class
-from kinestream.nodes.qos import qos_from_dict
+from kinestream.nodes.qos_profiles import stream_profile
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    data_qos,
     run_stream_node,
 )
 
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
     from collections.abc import Iterator
 
     from rclpy.publisher import Publisher
+    from rclpy.qos import QoSProfile
 
     from kinestream.core.bag.topics import TopicInfo
 
@@ -53,7 +55,7 @@ def playback_qos(topic: TopicInfo, rate: float, messages: int) -> QoSProfile:
     player still gets each one (with a history of one, a status published
     before the last was taken replaces it).
     """
-    qos = data_qos(rate)
+    qos = stream_profile(rate)
     if topic.offered_qos:
         offered = qos_from_dict(topic.offered_qos[0])
         qos.reliability = offered.reliability
@@ -102,7 +104,7 @@ class BagPlayer(StreamingNode):
             emit=self._message,
             publishers=list(self._outputs.values()),
             options=options,
-            status_topic='player/status',
+            status_topic=PLAYER_STATUS.relative,
         )
         self.get_logger().info(
             f'{bag}: {len(self._messages)} messages on {len(played)} topics; rate {options.rate:g}'

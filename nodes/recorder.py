@@ -53,11 +53,12 @@ from kinestream.core.bag.msgdefs import has_leading_header, has_leading_stamped_
 from kinestream.core.bag.topics import TopicInfo, first_element_stamp_ns, header_stamp_ns
 from kinestream.core.bag.writer import BagWriter
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import STATUS
+from kinestream.nodes.bag_qos import qos_to_dict
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
-from kinestream.nodes.qos import qos_to_dict, recording_qos
+from kinestream.nodes.qos_profiles import qos_profile, recording_qos
 from kinestream.nodes.spin import run_node
-from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus
 
 if TYPE_CHECKING:
@@ -130,7 +131,9 @@ class Recorder(Node):
         self.done = threading.Event()
         self._status_topic = self.resolve_topic_name(status_topic) if status_topic else ''
         if status_topic:
-            self.create_subscription(ReplayStatus, status_topic, self._on_status, STATUS_QOS)
+            self.create_subscription(
+                ReplayStatus, status_topic, self._on_status, qos_profile(STATUS)
+            )
         self.create_timer(flush_period, self.flush)
         self.create_timer(discovery_period, self.discover)
         self.discover()

@@ -39,10 +39,19 @@ from kinestream.core.capture.messages import (
     view_stride,
 )
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import (
+    ANALOGS,
+    EVENTS,
+    MARKERS,
+    MARKERS_VIZ,
+    MOCAP_STATUS,
+    PLATES,
+    ROTATIONS,
+)
+from kinestream.nodes.qos_profiles import stream_profile
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    data_qos,
     run_stream_node,
     step_range,
 )
@@ -78,26 +87,26 @@ class CaptureReplay(StreamingNode):
             msg = 'parameter file: empty; give a .c3d or .trc file'
             raise KinestreamError(msg)
         self.capture = read_capture(file, grf=grf or None, loads=loads or None)
-        qos = data_qos(options.rate)
+        qos = stream_profile(options.rate)
         capture = self.capture
-        self._markers = self.create_publisher(MarkerFrame, 'mocap/markers', qos)
+        self._markers = self.create_publisher(MarkerFrame, MARKERS.relative, qos)
         self._plates = (
-            self.create_publisher(ForcePlateFrame, 'mocap/force_plates', qos)
+            self.create_publisher(ForcePlateFrame, PLATES.relative, qos)
             if capture.force_plates is not None
             else None
         )
         self._analogs = (
-            self.create_publisher(AnalogFrame, 'mocap/analogs', qos)
+            self.create_publisher(AnalogFrame, ANALOGS.relative, qos)
             if capture.analogs is not None
             else None
         )
         self._rotations = (
-            self.create_publisher(RotationFrame, 'mocap/rotations', qos)
+            self.create_publisher(RotationFrame, ROTATIONS.relative, qos)
             if capture.rotations is not None
             else None
         )
         self._events = (
-            self.create_publisher(CaptureEvent, 'mocap/events', qos)
+            self.create_publisher(CaptureEvent, EVENTS.relative, qos)
             if capture.events is not None
             else None
         )
@@ -107,7 +116,7 @@ class CaptureReplay(StreamingNode):
             self._frame_events.setdefault(frame, []).append(event)
         self._stride = view_stride(capture.point_rate, viz_rate)
         self._viz = (
-            self.create_publisher(MarkerArray, 'mocap/markers_viz', qos) if self._stride else None
+            self.create_publisher(MarkerArray, MARKERS_VIZ.relative, qos) if self._stride else None
         )
         publishers: Sequence[Publisher[Any]] = [
             p
@@ -129,7 +138,7 @@ class CaptureReplay(StreamingNode):
             emit=self._emit,
             publishers=publishers,
             options=options,
-            status_topic='mocap/replay_status',
+            status_topic=MOCAP_STATUS.relative,
         )
         self.get_logger().info(
             f'{capture.source}: {capture.n_frames} frames at {capture.point_rate:g} Hz, '

@@ -35,11 +35,13 @@ from geometry_msgs.msg import Accel, AccelStamped, Point, Pose, PoseStamped, Qua
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import RIDE_STATES, RIDE_STATUS, SEAT_ACCEL, SEAT_POSE
 from kinestream.core.ride.mechanism import COORDINATES, DRIVEN_INDEX
 from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.session import read_profile, ride_stream
 from kinestream.nodes.joint_messages import header, joint_state
-from kinestream.nodes.streamer import Streamer, StreamingNode, data_qos, run_stream_node
+from kinestream.nodes.qos_profiles import stream_profile
+from kinestream.nodes.streamer import Streamer, StreamingNode, run_stream_node
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -76,10 +78,10 @@ class RideReplay(StreamingNode):
             profile=None if trajectory else profile,
             trajectory=Path(trajectory) if trajectory else None,
         )
-        qos = data_qos(options.rate)
-        self._states = self.create_publisher(JointState, 'ride/joint_states', qos)
-        self._accel = self.create_publisher(AccelStamped, 'ride/seat_accel', qos)
-        self._pose = self.create_publisher(PoseStamped, 'ride/seat_pose', qos)
+        qos = stream_profile(options.rate)
+        self._states = self.create_publisher(JointState, RIDE_STATES.relative, qos)
+        self._accel = self.create_publisher(AccelStamped, SEAT_ACCEL.relative, qos)
+        self._pose = self.create_publisher(PoseStamped, SEAT_POSE.relative, qos)
         self.streamer = Streamer(
             self,
             source=trajectory or params or f'{ride} (optimum)',
@@ -87,7 +89,7 @@ class RideReplay(StreamingNode):
             emit=self._sample,
             publishers=[self._states, self._accel, self._pose],
             options=options,
-            status_topic='ride/replay_status',
+            status_topic=RIDE_STATUS.relative,
         )
         source = trajectory or f'profile {profile.vector.round(6).tolist()}'
         self.get_logger().info(

@@ -68,18 +68,26 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import (
+    DIAGNOSTICS,
+    INPUT,
+    RIDE_REPLAY,
+    RIDE_STATUS,
+    SAFETY,
+    SEAT_ACCEL,
+    STATUS,
+)
 from kinestream.core.ride.envelope import EAGER_2016
 from kinestream.core.ride.fitness import SOURCE_ENVELOPE
 from kinestream.core.ride.monitor import SIDES, STALE_AFTER, Level, SafetyMonitor, Status
 from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, stamp_seconds
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
-from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus, RideSafety
 
 if TYPE_CHECKING:
@@ -91,10 +99,6 @@ if TYPE_CHECKING:
     FloatArray = npt.NDArray[np.float64]
 
 ENVELOPES = {'eager2016': EAGER_2016, 'source': SOURCE_ENVELOPE}
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-OUTPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 LATENCIES = 10_000  # processing times kept for the percentile
 DIAGNOSTIC_NAME = 'kinestream/ride_safety'
 HARDWARE = 'WINX seat accelerometer'
@@ -157,9 +161,9 @@ class RideSafetyNode(Node):
             if not value > 0:
                 msg = f'parameter {parameter}: {value} s must be positive'
                 raise KinestreamError(msg)
-        self._source = str(self.declare_parameter('source', 'ride_replay').value)
-        self._topic = self.resolve_topic_name('ride/seat_accel')
-        status_topic = str(self.declare_parameter('status_topic', 'ride/replay_status').value)
+        self._source = str(self.declare_parameter('source', RIDE_REPLAY.name).value)
+        self._topic = self.resolve_topic_name(SEAT_ACCEL.relative)
+        status_topic = str(self.declare_parameter('status_topic', RIDE_STATUS.relative).value)
         self._status_topic = self.resolve_topic_name(status_topic)
         self._source_gid: bytes | None = None  # the publisher samples are taken from
         self._source_name = ''
@@ -176,8 +180,10 @@ class RideSafetyNode(Node):
         self._level: Level | None = None  # the status on /diagnostics: level, run, refusals
         self._run = self.monitor.runs
         self._foreign = 0
-        self._safety = self.create_publisher(RideSafety, 'ride/safety', OUTPUT_QOS)
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', OUTPUT_QOS)
+        self._safety = self.create_publisher(RideSafety, SAFETY.relative, qos_profile(SAFETY.qos))
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS.relative, qos_profile(DIAGNOSTICS.qos)
+        )
         # verdicts wait for their subscribers (a recorder) as the other derived topics do
         self._gate = SubscriberGate(
             self,
@@ -186,10 +192,10 @@ class RideSafetyNode(Node):
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
         self.create_subscription(
-            AccelStamped, self._topic, with_message_info(self._receive), INPUT_QOS
+            AccelStamped, self._topic, with_message_info(self._receive), qos_profile(INPUT)
         )
         self.create_subscription(
-            ReplayStatus, self._status_topic, with_message_info(self._receive), STATUS_QOS
+            ReplayStatus, self._status_topic, with_message_info(self._receive), qos_profile(STATUS)
         )
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(min(WATCHDOG_PERIOD, stale_after / 10), self._watchdog)

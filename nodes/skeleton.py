@@ -19,21 +19,19 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from kinestream.core.capture.messages import skeleton_view
+from kinestream.core.graph import INPUT, SKELETON, STATES
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.skeleton import skeleton_lines, skeleton_pairs
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import names_match, stamp_seconds
 from kinestream.nodes.model_parameters import declare_model
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-STATES = 'kinematics/joint_states'
 EPSILON = 1e-6  # s: stamps of a nominal rate are not exact
 
 
@@ -48,20 +46,22 @@ class SkeletonNode(Node):
         self._interval = 1.0 / rate if rate > 0 else 0.0
         self._last = -np.inf
         self.pairs = skeleton_pairs(self.multibody)
-        self._publisher = self.create_publisher(MarkerArray, 'kinematics/skeleton', QOS)
+        self._publisher = self.create_publisher(
+            MarkerArray, SKELETON.relative, qos_profile(SKELETON.qos)
+        )
         self._gate = SubscriberGate(
             self,
             [self._publisher],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )
-        self.create_subscription(JointState, STATES, self._on_states, INPUT_QOS)
+        self.create_subscription(JointState, STATES.relative, self._on_states, qos_profile(INPUT))
 
     def _on_states(self, message: JointState) -> None:
         t = stamp_seconds(message.header)
         if self._last <= t < self._last + self._interval - EPSILON:
             return  # at most viz_rate a second; a replay starting again is shown at once
-        if not names_match(self, STATES, message.name, self.multibody.coordinates):
+        if not names_match(self, STATES.relative, message.name, self.multibody.coordinates):
             return
         self._last = t
         lines = skeleton_lines(self.multibody, np.asarray(message.position), self.pairs)

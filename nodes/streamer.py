@@ -6,15 +6,16 @@ chosen rate, and the services and status topic that control it:
 
 - ``~/pause`` and ``~/resume`` (std_srvs/Trigger);
 - ``~/seek`` (kinestream_msgs/Seek): the next step to publish;
-- the status topic (kinestream_msgs/ReplayStatus, reliable, transient local,
-  depth 1): on every change of state and once a second.
+- the status topic (kinestream_msgs/ReplayStatus, :data:`kinestream.core.graph.STATUS`:
+  reliable, transient local, depth 1): on every change of state and once a second.
 
-Data publishers are reliable; at rate 0 they keep every message until all
-subscribers have acknowledged it (KEEP_ALL), and the streamer never runs more
-than ``WINDOW * MAX_WINDOWS`` messages of a topic ahead of the slowest
-subscriber, so that it goes as fast as its subscribers take the messages,
-without loss. At other rates they keep the last 100 (a subscriber that falls
-behind real time misses messages rather than delaying the replay).
+Data publishers (:func:`kinestream.core.graph.stream_qos`) are reliable; at
+rate 0 they keep every message until all subscribers have acknowledged it
+(KEEP_ALL), and the streamer never runs more than ``WINDOW * MAX_WINDOWS``
+messages of a topic ahead of the slowest subscriber, so that it goes as fast
+as its subscribers take the messages, without loss. At other rates they keep
+the last 100 (a subscriber that falls behind real time misses messages rather
+than delaying the replay).
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from kinestream.core.capture.timeline import Schedule, sec_nanosec
+from kinestream.core.graph import STATUS
 from kinestream.nodes.gate import WAIT_NODES, parse_wait_nodes, published_only, unready
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import ReplayStatus
 from kinestream_msgs.srv import Seek
@@ -46,12 +48,6 @@ if TYPE_CHECKING:
 
     from rclpy.publisher import Publisher
 
-STATUS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 #: Flow control at rate 0: every WINDOW messages of a topic, wait up to
 #: WINDOW_WAIT for the subscribers' acknowledgements; after MAX_WINDOWS
 #: windows without them, wait as long as it takes. Acknowledgements come
@@ -98,15 +94,6 @@ class StreamOptions:
     wait_topics: tuple[str, ...] = ()
     wait_nodes: tuple[str, ...] = ()
     wait_timeout: float = 30.0
-
-
-def data_qos(rate: float) -> QoSProfile:
-    """QoS of the data topics of a stream at ``rate``; see the module docstring."""
-    if rate == 0.0:
-        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE
-    )
 
 
 def step_range(n_steps: int, first: int, last: int) -> tuple[int, int]:
@@ -169,7 +156,7 @@ class Streamer:
         self._loops = 0
         self._stopping = False
         self._finished = threading.Event()
-        self._status = node.create_publisher(ReplayStatus, status_topic, STATUS_QOS)
+        self._status = node.create_publisher(ReplayStatus, status_topic, qos_profile(STATUS))
         node.create_service(Trigger, '~/pause', self._on_pause)
         node.create_service(Trigger, '~/resume', self._on_resume)
         node.create_service(Seek, '~/seek', self._on_seek)

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import header_seconds, read_messages
 from kinestream.core.errors import BagError
+from kinestream.core.graph import MUSCLES
 from kinestream.core.reports.info import runs
 
 if TYPE_CHECKING:
@@ -34,8 +35,6 @@ if TYPE_CHECKING:
 
     FloatArray = npt.NDArray[np.float64]
 
-TOPIC = '/muscles/forces'
-MESSAGE_TYPE = 'kinestream_msgs/msg/MuscleForces'
 SIDE_NAMES = {'r': 'right', 'l': 'left', '': ''}
 
 
@@ -58,7 +57,7 @@ class MuscleRecording:
     statuses: tuple[str, ...]
 
 
-def read_muscle_forces(bag: Path, *, topic: str = TOPIC) -> MuscleRecording:
+def read_muscle_forces(bag: Path, *, topic: str = MUSCLES.name) -> MuscleRecording:
     """The muscle forces recorded in ``bag`` on ``topic``.
 
     Raises:
@@ -66,7 +65,7 @@ def read_muscle_forces(bag: Path, *, topic: str = TOPIC) -> MuscleRecording:
             ``topic``, or muscles that change between messages.
 
     """
-    messages = [deserialize(raw.data, MESSAGE_TYPE) for raw in read_messages(bag, topics=[topic])]
+    messages = [deserialize(raw.data, MUSCLES.type) for raw in read_messages(bag, topics=[topic])]
     if not messages:
         msg = f'{bag}: no message on {topic}'
         raise BagError(msg)

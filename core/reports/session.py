@@ -32,6 +32,7 @@ from tqdm import tqdm
 from kinestream.core.bag.reader import bag_info, header_seconds, read_decoded, read_messages
 from kinestream.core.bag.summary import bag_summary
 from kinestream.core.errors import BagError
+from kinestream.core.graph import MARKERS, MUSCLES, SAFETY, STATES, TORQUES
 from kinestream.core.reports.info import runs, stream_stats
 
 if TYPE_CHECKING:
@@ -68,7 +69,7 @@ def _save(figure: Figure, path: Path) -> Path:
 
 def markers_section(bag: Path, out: Path) -> Section | None:
     """Marker presence over time, if the bag has /mocap/markers."""
-    frames = _messages(bag, '/mocap/markers')
+    frames = _messages(bag, MARKERS.name)
     if not frames:
         return None
     labels = list(frames[0].labels)
@@ -98,8 +99,8 @@ def markers_section(bag: Path, out: Path) -> Section | None:
 
 def kinematics_section(bag: Path, out: Path) -> Section | None:
     """Joint angles and torques over time, if the bag has them."""
-    states = _messages(bag, '/kinematics/joint_states')
-    torques = _messages(bag, '/dynamics/joint_torques')
+    states = _messages(bag, STATES.name)
+    torques = _messages(bag, TORQUES.name)
     if not states and not torques:
         return None
     figure = Figure(figsize=(12, 8), layout='constrained')
@@ -129,7 +130,7 @@ def _shade(ax: Any, times: FloatArray, mask: npt.NDArray[np.bool_], color: str) 
 
 def ride_section(bag: Path, out: Path) -> Section | None:
     """The seat's specific force against the envelope, if the bag has /ride/safety."""
-    verdicts = [v for v in _messages(bag, '/ride/safety') if not v.stale]
+    verdicts = [v for v in _messages(bag, SAFETY.name) if not v.stale]
     if not verdicts:
         return None
     times = np.array([header_seconds(v) for v in verdicts])
@@ -176,8 +177,8 @@ def _percentiles(values: FloatArray) -> str:
 
 def latency_section(bag: Path, out: Path) -> Section | None:
     """Solve and processing times, late and dropped frames, of the nodes that report them."""
-    muscles = _messages(bag, '/muscles/forces')
-    verdicts = _messages(bag, '/ride/safety')
+    muscles = _messages(bag, MUSCLES.name)
+    verdicts = _messages(bag, SAFETY.name)
     series = []
     text = []
     if muscles:

@@ -18,6 +18,7 @@ import numpy as np
 from kinestream.core.bag.cdr import deserialize
 from kinestream.core.bag.reader import header_seconds, read_messages
 from kinestream.core.errors import BagError
+from kinestream.core.graph import RIDE_STATES, SAFETY, SEAT_ACCEL
 from kinestream.core.ride.mechanism import COORDINATES, DRIVEN_INDEX
 
 if TYPE_CHECKING:
@@ -26,10 +27,6 @@ if TYPE_CHECKING:
     import numpy.typing as npt
 
     FloatArray = npt.NDArray[np.float64]
-
-JOINTS = '/ride/joint_states'
-ACCEL = '/ride/seat_accel'
-SAFETY = '/ride/safety'
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,23 +63,22 @@ def read_ride(bag: Path) -> RideRecording:
 
     """
     joints = [
-        deserialize(raw.data, 'sensor_msgs/msg/JointState')
-        for raw in read_messages(bag, topics=[JOINTS])
+        deserialize(raw.data, RIDE_STATES.type)
+        for raw in read_messages(bag, topics=[RIDE_STATES.name])
     ]
     accels = [
-        deserialize(raw.data, 'geometry_msgs/msg/AccelStamped')
-        for raw in read_messages(bag, topics=[ACCEL])
+        deserialize(raw.data, SEAT_ACCEL.type)
+        for raw in read_messages(bag, topics=[SEAT_ACCEL.name])
     ]
     verdicts = tuple(
-        deserialize(raw.data, 'kinestream_msgs/msg/RideSafety')
-        for raw in read_messages(bag, topics=[SAFETY])
+        deserialize(raw.data, SAFETY.type) for raw in read_messages(bag, topics=[SAFETY.name])
     )
     if not joints or not accels:
-        msg = f'{bag}: no message on {JOINTS} or {ACCEL}: not a ride recording'
+        msg = f'{bag}: no message on {RIDE_STATES.name} or {SEAT_ACCEL.name}: not a ride recording'
         raise BagError(msg)
     for message in joints:
         if tuple(message.name) != COORDINATES:
-            msg = f'{bag}: {JOINTS}: joints {tuple(message.name)}, expected {COORDINATES}'
+            msg = f'{bag}: {RIDE_STATES.name}: joints {tuple(message.name)}, expected {COORDINATES}'
             raise BagError(msg)
     return RideRecording(
         joint_times=np.array([header_seconds(m) for m in joints]),

@@ -13,9 +13,10 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from kinestream.core.graph import STATUS
 from kinestream.launch.processes import NodeProcesses
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.replay import CaptureReplay
-from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import MarkerFrame, ReplayStatus
 from kinestream_msgs.srv import Seek
 
@@ -45,7 +46,9 @@ def graph(ros_context, data: Path):
         lambda m: frames.append((time.monotonic(), m.frame_index)),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
     )
-    client.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
+    client.create_subscription(
+        ReplayStatus, '/mocap/replay_status', statuses.append, qos_profile(STATUS)
+    )
     spinner = Spinner(ros_context, [replay, client])
     yield replay, client, frames, statuses
     spinner.stop()
@@ -150,7 +153,9 @@ def frame_listener(ros_context, name: str) -> tuple[Node, list[int], list[Replay
         lambda m: frames.append(m.frame_index),
         QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
     )
-    node.create_subscription(ReplayStatus, '/mocap/replay_status', statuses.append, STATUS_QOS)
+    node.create_subscription(
+        ReplayStatus, '/mocap/replay_status', statuses.append, qos_profile(STATUS)
+    )
     return node, frames, statuses
 
 

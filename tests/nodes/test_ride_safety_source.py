@@ -19,11 +19,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from kinestream.core.graph import STATUS
 from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.nodes.joint_messages import header
+from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.ride_replay import RideReplay
 from kinestream.nodes.ride_safety import RideSafetyNode
-from kinestream.nodes.streamer import STATUS_QOS
 from kinestream_msgs.msg import ReplayStatus, RideSafety
 
 if TYPE_CHECKING:
@@ -42,7 +43,7 @@ class Source(Node):
     def __init__(self, context: object, name: str) -> None:
         super().__init__(name, context=context)
         self.accel = self.create_publisher(AccelStamped, 'ride/seat_accel', QOS)
-        self.status = self.create_publisher(ReplayStatus, 'ride/replay_status', STATUS_QOS)
+        self.status = self.create_publisher(ReplayStatus, 'ride/replay_status', qos_profile(STATUS))
 
     def send(self, stamp: float, force: np.ndarray) -> None:
         linear = Vector3(x=float(force[0]), y=float(force[1]), z=float(force[2]))

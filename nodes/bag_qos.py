@@ -16,8 +16,6 @@ from rclpy.qos import (
 from kinestream.core.bag.reader import qos_durations_ns
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
-
     from kinestream.core.bag.topics import QosDict
 
 NS = 1_000_000_000
@@ -59,22 +57,4 @@ def qos_from_dict(profile: QosDict) -> QoSProfile:
         liveliness=LivelinessPolicy[str(profile.get('liveliness', 'automatic')).upper()],
         avoid_ros_namespace_conventions=bool(profile.get('avoid_ros_namespace_conventions', False)),
         **kwargs,
-    )
-
-
-def recording_qos(offered: Sequence[QoSProfile]) -> QoSProfile:
-    """QoS of a recorder's subscription that matches every offered profile and loses nothing.
-
-    Reliable when every publisher is reliable (best effort otherwise), transient
-    local when every publisher is, and KEEP_ALL so that a message acknowledged to
-    the publisher stays queued until the recorder has taken it.
-    """
-    reliable = bool(offered) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
-    durable = bool(offered) and all(
-        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
-    )
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
     )
