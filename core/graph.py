@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Sequence
+    from collections.abc import Iterable
 
 Reliability = Literal['reliable', 'best_effort']
 Durability = Literal['volatile', 'transient_local']
@@ -304,9 +304,11 @@ class Graph:
         """The processes that publish ``topic`` (a streamer its status too)."""
         return [n.process for n in self.processes if topic in n.publishes or topic == n.status]
 
-    def takers(self, topic: Topic) -> list[str]:
-        """The ROS names of the nodes that take ``topic``, sorted."""
-        return sorted(n.name for n in self.processes if topic in n.subscribes)
+    def takers(self, topic: Topic, *, besides: str = '') -> list[str]:
+        """The ROS names of the nodes that take ``topic``, but process ``besides``, sorted."""
+        return sorted(
+            n.name for n in self.processes if n.process != besides and topic in n.subscribes
+        )
 
     def recorded(self) -> tuple[Topic, ...]:
         """What a recording of the graph holds, by name: its stream, computed topics and status.
@@ -357,9 +359,7 @@ class Graph:
         """
         entries = []
         for topic in self.node(process).held:
-            takers = sorted(
-                n.name for n in self.processes if n.process != process and topic in n.subscribes
-            )
+            takers = self.takers(topic, besides=process)
             if takers:
                 entries.append(f'{topic.name}={",".join(takers)}')
         return entries
@@ -405,11 +405,3 @@ def playback_graph(topics: Iterable[Topic]) -> Graph:
     return Graph(
         streamer=_streamer('player', 'player', stream, PLAYER_STATUS), status_recorded=False
     )
-
-
-def topic(name: str, *, among: Sequence[Topic] = TOPICS) -> Topic:
-    """The topic named ``name`` (fully qualified); KeyError if the graph has none."""
-    for t in among:
-        if t.name == name:
-            return t
-    raise KeyError(name)

@@ -12,8 +12,11 @@ import pytest
 from kinestream.core.graph import (
     DIAGNOSTICS,
     INPUT,
+    KINEMATICS,
+    MARKERS,
     OUTPUT,
     REAL_TIME,
+    SAFETY,
     STATUS,
     TOPICS,
     Graph,
@@ -24,7 +27,6 @@ from kinestream.core.graph import (
     playback_graph,
     ride_graph,
     stream_qos,
-    topic,
 )
 
 GAIT_VARIANTS = [
@@ -51,14 +53,13 @@ def test_topics_named_once_fully_qualified() -> None:
     assert len(set(names)) == len(names)
     assert all(n.startswith('/') and n.count('/') >= 1 for n in names)
     assert all(t.type.count('/msg/') == 1 for t in TOPICS)
-    assert topic('/mocap/markers').type == 'kinestream_msgs/msg/MarkerFrame'
-    with pytest.raises(KeyError):
-        topic('/no/such/topic')
+    assert MARKERS.name == '/mocap/markers'
+    assert MARKERS.type == 'kinestream_msgs/msg/MarkerFrame'
 
 
 def test_topic_relative_name_in_the_node_namespace() -> None:
-    assert topic('/ride/safety').relative == 'ride/safety'
-    assert topic('/kinematics/joint_kinematics').relative == 'kinematics/joint_kinematics'
+    assert SAFETY.relative == 'ride/safety'
+    assert KINEMATICS.relative == 'kinematics/joint_kinematics'
     assert DIAGNOSTICS.relative == '/diagnostics'  # at the root, as diagnostics tools expect
 
 
@@ -97,6 +98,14 @@ def test_graph_every_taken_topic_has_one_publisher(graph: Graph) -> None:
 def test_graph_node_unknown_process_raises() -> None:
     with pytest.raises(KeyError):
         ride_graph().node('inverse_dynamics')
+
+
+def test_graph_takers_by_ros_name() -> None:
+    graph = gait_graph(coordinates=False, window=9, muscles=True, emg=False).with_recorder()
+    assert graph.takers(KINEMATICS) == ['inverse_dynamics', 'muscle_forces', 'recorder']
+    assert graph.takers(KINEMATICS, besides='recorder') == ['inverse_dynamics', 'muscle_forces']
+    assert graph.publishers(KINEMATICS) == ['inverse_kinematics']
+    assert graph.publishers(graph.status) == ['replay']
 
 
 def test_gait_graph_records_its_own_topics() -> None:
