@@ -7,6 +7,9 @@ from the topology of each graph.
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import pytest
 
 from kinestream.core.graph import (
@@ -55,6 +58,15 @@ def test_topics_named_once_fully_qualified() -> None:
     assert all(t.type.count('/msg/') == 1 for t in TOPICS)
     assert MARKERS.name == '/mocap/markers'
     assert MARKERS.type == 'kinestream_msgs/msg/MarkerFrame'
+
+
+def test_topics_as_msgs_readme_lists_them() -> None:
+    table = (Path(__file__).parents[2] / 'msgs' / 'README.md').read_text()
+    listed = dict(re.findall(r'^\| `(/[\w/]+)` \| `(\w+/\w+)`', table, flags=re.MULTILINE))
+    assert len(listed) > 20
+    types = {t.name: t.type for t in TOPICS}
+    for name, package_type in listed.items():
+        assert types[name] == package_type.replace('/', '/msg/', 1), name
 
 
 def test_topic_relative_name_in_the_node_namespace() -> None:
