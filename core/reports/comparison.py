@@ -18,14 +18,13 @@ from kinestream.core.bag.reader import read_decoded, read_messages
 from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.gait.custom_tool import compare_to_custom
+from kinestream.core.graph import MUSCLES, TORQUES
 from kinestream.core.model.custom_mat import read_custom_model
 
 if TYPE_CHECKING:
     from kinestream.core.gait.custom_tool import CustomComparison
     from kinestream.core.model.osim import OsimModel
 
-TORQUES = '/dynamics/joint_torques'
-MUSCLES = '/muscles/forces'
 SAME_TIME = 1e-4  # s: a recorded frame and an OpenSim row this close are the same (it rounds)
 
 
@@ -52,7 +51,7 @@ def compare_torques(bag: Path | str, reference: Path | str) -> TorqueComparison 
     """The torques of ``bag`` against OpenSim's .sto ``reference`` (None: no frame shared)."""
     table = read_table(reference)
     rows = []
-    for message in read_messages(bag, topics=[TORQUES]):
+    for message in read_messages(bag, topics=[TORQUES.name]):
         state = deserialize(message.data, 'sensor_msgs/msg/JointState')
         t = stamp_seconds(state.header)
         row = int(np.argmin(np.abs(table.times - t)))
@@ -95,8 +94,8 @@ def compare_to_custom_results(
         whether the recording had muscle forces to compare.
 
     """
-    torques = [m for _, _, m in read_decoded(bag, topics=[TORQUES])]
-    muscles = [m for _, _, m in read_decoded(bag, topics=[MUSCLES])]
+    torques = [m for _, _, m in read_decoded(bag, topics=[TORQUES.name])]
+    muscles = [m for _, _, m in read_decoded(bag, topics=[MUSCLES.name])]
     custom = read_custom_model(Path(results).parent / 'BiomechanicalModel.mat')
     times = np.array([stamp_seconds(m.header) for m in torques])
     names: list[str] = list(muscles[0].name) if muscles else []

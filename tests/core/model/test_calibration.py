@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinestream.core.capture.records import Markers
-from kinestream.core.gait.kinematics import InverseKinematics, ModelMarker
+from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.calibration import BOUND, calibrate_custom_legs
 from kinestream.core.model.custom import calibration_axes, custom_leg_model
 from kinestream.core.model.multibody import build_multibody
@@ -24,9 +24,7 @@ def test_calibrate_custom_legs_on_the_markers_a_capture_has(data: Path) -> None:
     model = custom_leg_model(folder, height=HEIGHT, mass=MASS)
     multibody = build_multibody(model)
     names = [m.name for m in model.markers]
-    ik = InverseKinematics(
-        multibody, [ModelMarker(m.name, m.body, m.location) for m in model.markers], names
-    )
+    ik = InverseKinematics(multibody, list(model.markers), names)
     rng = np.random.default_rng(1)
     frames = []
     for k in range(3):
