@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
 from typing import TYPE_CHECKING
 
-from tqdm import tqdm
+from kinestream.launch.progress import bar
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterator, Sequence
+    import contextlib
+    from collections.abc import Sequence
+
+    from kinestream.launch.progress import Progress
 
 
 def densities(text: str) -> tuple[int, int]:
@@ -28,31 +30,11 @@ def densities(text: str) -> tuple[int, int]:
     return values[0], values[1]
 
 
-@contextlib.contextmanager
-def progress_bar(*, mininterval: float = 0.1) -> Iterator[Callable[[int, int], None]]:
+def progress_bar(*, mininterval: float = 0.1) -> contextlib.AbstractContextManager[Progress]:
     """A progress bar of a database build: the ``progress`` of ``build_database``.
 
     The bar (on stderr, redrawn at most every ``mininterval`` seconds) appears
     at the first nodes solved, never for a database read from the cache, and
-    goes when the block ends.
+    goes when the block ends (:func:`kinestream.launch.progress.progress_bar`).
     """
-    bars: list[tqdm[None]] = []
-
-    def progress(solved: int, total: int) -> None:
-        if not bars:
-            bars.append(
-                tqdm(
-                    total=total,
-                    unit='node',
-                    desc='MusIC database',
-                    leave=False,
-                    mininterval=mininterval,
-                )
-            )
-        bars[0].update(solved - bars[0].n)
-
-    try:
-        yield progress
-    finally:
-        for bar in bars:
-            bar.close()
+    return bar(desc='MusIC database', unit='node', mininterval=mininterval)

@@ -29,6 +29,7 @@ from kinestream.launch.muscle_report import (
     print_comparisons,
     report,
 )
+from kinestream.launch.progress import bar
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,7 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         return [Section('Muscle forces by group, EMG against activations', figure, text)]
 
     try:
-        page, figures = write_session_report(args.bag, args.out, extra=muscles)
+        with bar(desc='report', unit='section') as progress:
+            page, figures = write_session_report(
+                args.bag, args.out, extra=muscles, progress=progress
+            )
     except (KinestreamError, OSError) as err:
         print(f'report: {err}', file=sys.stderr)
         return 1

@@ -12,11 +12,9 @@ rebuilt from the files themselves, like ``ros2 bag reindex`` does.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -34,9 +32,6 @@ from kinestream.core.bag.storage import (
 from kinestream.core.bag.topics import FileStats, TopicInfo
 from kinestream.core.bag.writer import LIBRARY
 from kinestream.core.errors import BagError
-
-if TYPE_CHECKING:
-    from collections.abc import Sequence
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,20 +165,3 @@ def recover(bag: Path | str) -> Recovery:
     write_metadata(path, metadata(list(topics.values()), stats))
     repaired = tuple(file.name for file in truncated)
     return Recovery(bag=path, repaired=repaired, messages={s.path: s.count for s in stats})
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``kinestream-bag-reindex BAG_DIR``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument('bag', type=Path, help='bag directory')
-    args = parser.parse_args(argv)
-    try:
-        result = recover(args.bag)
-    except BagError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 1
-    for name, count in result.messages.items():
-        state = 'repaired' if name in result.repaired else 'complete'
-        print(f'{name}: {count} messages ({state})')
-    print(f'wrote {result.bag / METADATA}')
-    return 0

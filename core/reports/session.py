@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from tqdm import tqdm
 
 from kinestream.core.bag.reader import bag_info, read_decoded, read_messages
 from kinestream.core.bag.summary import bag_summary
@@ -264,7 +263,7 @@ def write_session_report(
     out: Path,
     *,
     extra: Callable[[Path], Sequence[Section]] | None = None,
-    progress: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Path, list[Path]]:
     """The report of ``bag`` into the new directory ``out``: the page and the figures.
 
@@ -273,7 +272,7 @@ def write_session_report(
         out: the directory to create (it must not exist).
         extra: makes more sections, given ``out`` once it exists (the muscle
             report, which needs the model).
-        progress: show a progress bar (one step per section).
+        progress: called ``progress(done, total)`` after each section (a bar to draw).
 
     Raises:
         BagError: an unreadable recording, or one with no stream to report.
@@ -291,8 +290,10 @@ def write_session_report(
     if extra is not None:
         makers.append(lambda: extra(out))
     sections: list[Section] = []
-    for make in tqdm(makers, desc='report', unit='section', disable=not progress):
+    for done, make in enumerate(makers, start=1):
         sections += [s for s in make() if s is not None]
+        if progress is not None:
+            progress(done, len(makers))
     if not sections:
         msg = f'{bag}: no stream this report knows (markers, kinematics, muscles, ride)'
         raise BagError(msg)

@@ -18,7 +18,6 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from kinestream.core.bag.reader import bag_info, read_messages
-from kinestream.core.bag.recover import main as reindex
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
 from kinestream.core.bag.writer import BagWriter
@@ -27,6 +26,7 @@ from kinestream.core.capture.messages import ANALOG_FRAME, MARKER_FRAME, analog_
 from kinestream.core.capture.timeline import to_ns
 from kinestream.core.errors import BagError
 from kinestream.core.reports.info import describe
+from kinestream.launch.reindex import main as reindex
 
 if TYPE_CHECKING:
     from pathlib import Path
