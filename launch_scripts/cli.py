@@ -287,7 +287,11 @@ def ride_optimize(argv: list[str]) -> int:
 
 def music_build(argv: list[str]) -> int:
     """``kinestream music-build``: a MusIC database into the cache, on every core."""
-    from kinestream.core.model.loading import CUSTOM, muscle_physiology  # noqa: PLC0415
+    from kinestream.core.model.loading import (  # noqa: PLC0415
+        CUSTOM,
+        ModelSettings,
+        muscle_physiology,
+    )
     from kinestream.core.muscles.music.build import DEFAULT_DENSITY, build_database  # noqa: PLC0415
     from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion  # noqa: PLC0415
     from kinestream.core.muscles.so_tool import load_static_optimization  # noqa: PLC0415
@@ -310,11 +314,13 @@ def music_build(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     custom = args.model == CUSTOM
     optimization = load_static_optimization(
-        model=args.model,
-        tables=args.tables if custom else None,
-        height=args.height,
-        mass=args.mass,
-        calibration=args.calibration,
+        ModelSettings(
+            args.model,
+            tables=args.tables if custom else None,
+            height=args.height,
+            mass=args.mass,
+            calibration=args.calibration,
+        ),
         actuators=args.actuators,
         criterion=PolynomialCriterion(args.p),
         physiology=muscle_physiology(args.model),

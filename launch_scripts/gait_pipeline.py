@@ -108,7 +108,7 @@ def print_comparison(bag: str, reference: str) -> None:
 def print_custom_comparison(args: argparse.Namespace, model: dict[str, object]) -> None:
     """The recorded leg torques and muscle forces against CusToM's own results of the trial."""
     comparison, with_muscles = compare_to_custom_results(
-        args.record, args.custom_results, model=load_model(**model_settings(args, model))
+        args.record, args.custom_results, model=load_model(model_settings(args, model))
     )
     frames, solved = comparison.frames
     print(f"against CusToM's results in {args.custom_results} ({frames} frames):")
@@ -306,7 +306,7 @@ def model_settings(args: argparse.Namespace, model: dict[str, object]) -> ModelS
 def prepare_music(args: argparse.Namespace, model: dict[str, object]) -> None:
     """Build the muscle node's MusIC database into the cache, with a progress bar."""
     optimization = load_static_optimization(
-        **model_settings(args, model),
+        model_settings(args, model),
         actuators=args.actuators,
         criterion=PolynomialCriterion(args.p),
         physiology=muscle_physiology(args.model),
@@ -385,7 +385,7 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
 
 def write_muscle_report(args: argparse.Namespace, model: dict[str, object]) -> None:
     """The recording's muscle report (with the capture's EMG), as muscle_report.py writes it."""
-    paths = load_paths(**model_settings(args, model))
+    paths = load_paths(model_settings(args, model))
     comparisons = report(
         Path(args.record),
         Path(args.report),

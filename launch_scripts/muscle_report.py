@@ -26,7 +26,7 @@ import numpy as np
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.custom_tool import read_custom_muscle_results
-from kinestream.core.model.loading import CUSTOM, load_paths
+from kinestream.core.model.loading import CUSTOM, ModelSettings, load_paths
 from kinestream.core.muscles.emg import emg_envelopes, match_channels
 from kinestream.core.reports.muscle_forces import (
     SIDE_NAMES,
@@ -115,11 +115,13 @@ def model_paths(args: argparse.Namespace) -> MusclePaths | None:
     if not args.model:
         return None
     return load_paths(
-        args.model,
-        tables=args.tables if args.model == CUSTOM else None,
-        height=args.height,
-        mass=1.0,
-        calibration=args.calibration or None,
+        ModelSettings(
+            args.model,
+            tables=args.tables if args.model == CUSTOM else None,
+            height=args.height,
+            mass=1.0,
+            calibration=args.calibration or None,
+        )
     )
 
 

@@ -20,7 +20,7 @@ def declare_model(node: Node) -> OsimModel:
         KinestreamError: no model given, or the model cannot be loaded.
 
     """
-    return load_model(**model_settings(node))
+    return load_model(model_settings(node))
 
 
 def model_settings(node: Node) -> ModelSettings:

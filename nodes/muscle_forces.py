@@ -75,7 +75,7 @@ class MuscleForcesNode(Node):
             msg = f'parameter method: {self.method!r}; one of {", ".join(METHODS)}'
             raise KinestreamError(msg)
         self.optimization = load_static_optimization(
-            **settings,
+            settings,
             actuators=str(self.declare_parameter('actuators', '').value),
             residuals=bool(self.declare_parameter('root_residuals', True).value),
             criterion=MinMax() if self.method == 'minmax' else PolynomialCriterion(p),

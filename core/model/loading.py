@@ -10,9 +10,9 @@ segment length factors and the marker placements of a CusToM calibration.
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,14 +37,25 @@ def muscle_physiology(model: str) -> bool:
     return model != CUSTOM and not is_custom_model(model)
 
 
-class ModelSettings(TypedDict):
-    """What names a model, as :func:`load_model` and its siblings take it (keywords)."""
+@dataclass(frozen=True, slots=True)
+class ModelSettings:
+    """What names a model, as :func:`load_model` and its siblings take it.
+
+    Attributes:
+        model: an OpenSim file (.osim), a CusToM model (.mat), or ``custom``:
+            CusToM's legs from the next four.
+        tables: CusToM's tables folder (``custom`` only).
+        height: the subject's height, m (``custom`` only; 0: the calibration's).
+        mass: the subject's mass, kg (``custom`` only; 0: the calibration's).
+        calibration: a calibration file of the subject, or None (``custom`` only).
+
+    """
 
     model: str
-    tables: str | None
-    height: float
-    mass: float
-    calibration: str | None
+    tables: Path | str | None = None
+    height: float = 0.0
+    mass: float = 0.0
+    calibration: Path | str | None = None
 
 
 def save_calibration(
@@ -83,13 +94,7 @@ def _read_calibration(calibration: Path | str | None) -> dict[str, Any]:
     return saved
 
 
-def load_muscles(
-    model: str,
-    *,
-    tables: Path | str | None = None,
-    height: float = 0.0,
-    calibration: Path | str | None = None,
-) -> tuple[Muscle, ...]:
+def load_muscles(settings: ModelSettings) -> tuple[Muscle, ...]:
     """The muscles of an .osim or a CusToM model (.mat), or CusToM's legs' for ``custom``.
 
     CusToM's muscle points scale with height only (a calibration's segment
@@ -100,6 +105,7 @@ def load_muscles(
         ModelError: missing or malformed input, naming it.
 
     """
+    model, tables = settings.model, settings.tables
     if is_custom_model(model):
         return read_custom_model(model).muscles
     if model != CUSTOM:
@@ -107,18 +113,11 @@ def load_muscles(
     if tables is None:
         msg = f'model {CUSTOM}: give the folder of its tables (leg_*.csv)'
         raise ModelError(msg)
-    height = height or float(_read_calibration(calibration).get('height_m', 0.0))
+    height = settings.height or float(_read_calibration(settings.calibration).get('height_m', 0.0))
     return custom_leg_muscles(tables, height=height)
 
 
-def load_model(
-    model: str,
-    *,
-    tables: Path | str | None = None,
-    height: float = 0.0,
-    mass: float = 0.0,
-    calibration: Path | str | None = None,
-) -> OsimModel:
+def load_model(settings: ModelSettings) -> OsimModel:
     """An OpenSim model file, a CusToM model (.mat), or ``custom``: CusToM's legs from ``tables``.
 
     With ``calibration``, the calibrated segment factors and marker placements
@@ -128,14 +127,15 @@ def load_model(
         ModelError: missing or malformed input, naming it.
 
     """
+    model, tables, calibration = settings.model, settings.tables, settings.calibration
     if model != CUSTOM:
         if calibration:
             msg = f'calibration {calibration}: only for the {CUSTOM} model'
             raise ModelError(msg)
         return read_custom_model(model).osim if is_custom_model(model) else read_osim(model)
     saved = _read_calibration(calibration)
-    height = height or float(saved.get('height_m', 0.0))
-    mass = mass or float(saved.get('mass_kg', 0.0))
+    height = settings.height or float(saved.get('height_m', 0.0))
+    mass = settings.mass or float(saved.get('mass_kg', 0.0))
     if tables is None:
         msg = f'model {CUSTOM}: give the folder of its tables (leg_*.csv)'
         raise ModelError(msg)
@@ -157,24 +157,11 @@ def load_model(
     return replace(generated, markers=markers)
 
 
-def load_paths(
-    model: str,
-    *,
-    tables: Path | str | None = None,
-    height: float = 0.0,
-    mass: float = 0.0,
-    calibration: Path | str | None = None,
-    osim: OsimModel | None = None,
-) -> MusclePaths:
+def load_paths(settings: ModelSettings, *, osim: OsimModel | None = None) -> MusclePaths:
     """The muscles of a model on it (:func:`load_model`, :func:`load_muscles`).
 
     Args:
-        model: an .osim file, a CusToM model (.mat), or ``custom``: CusToM's legs from
-            the next four.
-        tables: CusToM's tables folder (``custom`` only).
-        height: the subject's height, m (``custom`` only).
-        mass: the subject's mass, kg (``custom`` only).
-        calibration: a calibration file of the subject, or None (``custom`` only).
+        settings: the model.
         osim: the model these settings name, when the caller has loaded it already.
 
     Raises:
@@ -182,6 +169,5 @@ def load_paths(
 
     """
     if osim is None:
-        osim = load_model(model, tables=tables, height=height, mass=mass, calibration=calibration)
-    muscles = load_muscles(model, tables=tables, height=height, calibration=calibration)
-    return MusclePaths(build_multibody(osim), muscles)
+        osim = load_model(settings)
+    return MusclePaths(build_multibody(osim), load_muscles(settings))

@@ -20,7 +20,7 @@ from kinestream.core.gait.id_tool import in_range, smoothed_trajectory
 from kinestream.core.model.actuators import read_actuators, root_residuals
 from kinestream.core.model.custom_mat import is_custom_model
 from kinestream.core.model.external_loads import body_loads
-from kinestream.core.model.loading import load_model, load_paths
+from kinestream.core.model.loading import ModelSettings, load_model, load_paths
 from kinestream.core.muscles.recruitment.criteria import QUADRATIC
 from kinestream.core.muscles.recruitment.optimization import StaticOptimization
 
@@ -81,12 +81,8 @@ def stack_solutions(
 
 
 def load_static_optimization(
-    model: str,
+    settings: ModelSettings,
     *,
-    tables: str | None = None,
-    height: float = 0.0,
-    mass: float = 0.0,
-    calibration: str | None = None,
     actuators: str = '',
     residuals: bool = True,
     criterion: Criterion = QUADRATIC,
@@ -95,12 +91,7 @@ def load_static_optimization(
     """The static optimisation of a model named as the nodes name it.
 
     Args:
-        model: an .osim file, a CusToM model (.mat), or ``custom``: CusToM's legs from
-            the following four.
-        tables: CusToM's tables folder (``custom`` only).
-        height: the subject's height, m (``custom`` only).
-        mass: the subject's mass, kg (``custom`` only).
-        calibration: a calibration file of the subject, or None (``custom`` only).
+        settings: the model.
         actuators: an OpenSim force-set .xml of residual and reserve actuators.
         residuals: without ``actuators``, a residual on each coordinate of the
             joint to ground.
@@ -112,14 +103,14 @@ def load_static_optimization(
     muscles cross only, as CusToM does; the others are left free.
 
     """
-    osim = load_model(model, tables=tables, height=height, mass=mass, calibration=calibration)
+    osim = load_model(settings)
     if actuators:
         chosen = read_actuators(Path(actuators))
     else:
         chosen = root_residuals(osim) if residuals else ()
-    paths = load_paths(model, tables=tables, height=height, calibration=calibration, osim=osim)
+    paths = load_paths(settings, osim=osim)
     # CusToM's own models: the torques of the joints the muscles cross, as CusToM's equalities
-    crossed = paths.crossed() if is_custom_model(model) and not actuators else None
+    crossed = paths.crossed() if is_custom_model(settings.model) and not actuators else None
     return StaticOptimization(
         paths, chosen, criterion=criterion, physiology=physiology, coordinates=crossed
     )

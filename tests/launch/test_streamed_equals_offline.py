@@ -19,7 +19,7 @@ from kinestream.core.capture.opensim_files import read_table
 from kinestream.core.gait.capture_tool import run_capture_dynamics
 from kinestream.core.model.external_loads import read_external_loads
 from kinestream.core.model.ik_setup import model_inverse_kinematics
-from kinestream.core.model.loading import load_model
+from kinestream.core.model.loading import ModelSettings, load_model
 from kinestream.core.muscles.recruitment.criteria import PolynomialCriterion
 from kinestream.core.muscles.so_tool import load_static_optimization, run_static_optimization
 
@@ -70,7 +70,7 @@ def test_static_optimization_streamed_equals_offline_and_opensim(
     table = read_table(coordinates)
     assert len(muscles) == len(torques) == len(table.times)
     optimization = load_static_optimization(
-        str(model), actuators=str(actuators), criterion=PolynomialCriterion(2.0)
+        ModelSettings(str(model)), actuators=str(actuators), criterion=PolynomialCriterion(2.0)
     )
     offline = run_static_optimization(
         optimization,
@@ -124,11 +124,13 @@ def test_side_step_streamed_equals_offline(tmp_path: Path, data: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     osim = load_model(
-        'custom',
-        tables=tables,
-        height=1.78,
-        mass=80.0,
-        calibration=tmp_path / 'side_step.calibration.json',
+        ModelSettings(
+            'custom',
+            tables=tables,
+            height=1.78,
+            mass=80.0,
+            calibration=tmp_path / 'side_step.calibration.json',
+        )
     )
     capture = read_c3d(capture_file)
     offline = run_capture_dynamics(

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from kinestream.core.model.loading import load_paths
+from kinestream.core.model.loading import ModelSettings, load_paths
 from kinestream.core.muscles.emg import EmgMatch
 from kinestream.core.reports.muscle_forces import MuscleRecording, muscle_groups, write_report
 
@@ -19,7 +19,9 @@ PNG = b'\x89PNG\r\n\x1a\n'
 
 def test_report_groups_muscles_by_the_joints_they_cross(data: Path) -> None:
     paths = load_paths(
-        str(data / 'opensim' / 'gait2392_so' / 'subject01_simbody_adjusted_StaticOp.osim')
+        ModelSettings(
+            str(data / 'opensim' / 'gait2392_so' / 'subject01_simbody_adjusted_StaticOp.osim')
+        )
     )
     groups = {k: {paths.names[m] for m in v} for k, v in muscle_groups(paths).items()}
     assert sum(len(v) for v in groups.values()) == len(paths.names)
