@@ -7,8 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import Spinner, wait_for
-from rclpy.node import Node
+from marker_stream import marker_frames, run_ik_node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -20,8 +19,6 @@ from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.osim import read_osim
 from kinestream.nodes.inverse_kinematics import InverseKinematicsNode
-from kinestream.nodes.joint_messages import floats, header
-from kinestream_msgs.msg import JointKinematics, MarkerFrame
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -31,53 +28,6 @@ if TYPE_CHECKING:
 TIMEOUT = 60.0
 WINDOW = 9
 QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def marker_frames(
-    times: np.ndarray, rate: float, labels: tuple[str, ...], positions: np.ndarray
-) -> list[MarkerFrame]:
-    """MarkerFrames as the replay node publishes them: NaN and valid false where occluded."""
-    return [
-        MarkerFrame(
-            header=header(float(t), 'lab'),
-            frame_index=k,
-            rate=rate,
-            labels=list(labels),
-            positions=floats(frame.reshape(-1)),
-            valid=np.isfinite(frame).all(axis=1).tolist(),
-            residuals=floats(np.full(len(labels), np.nan)),
-        )
-        for k, (t, frame) in enumerate(zip(times, positions, strict=True))
-    ]
-
-
-def run_node(context, parameters: list[Parameter], frames: list[MarkerFrame]) -> list:
-    """Publish ``frames`` to a live IK node; the JointKinematics it publishes."""
-    node = InverseKinematicsNode(context=context, parameter_overrides=parameters)
-    source = Node('ik_test_source', context=context)
-    received: list[JointKinematics] = []
-    source.create_subscription(JointKinematics, 'kinematics/joint_kinematics', received.append, QOS)
-    publisher = source.create_publisher(MarkerFrame, 'mocap/markers', QOS)
-    spinner = Spinner(context, [node, source])
-    try:
-        wait_for(
-            lambda: (
-                publisher.get_subscription_count()
-                and node.count_subscribers('kinematics/joint_kinematics')
-            ),
-            TIMEOUT,
-            'discovery',
-        )
-        for frame in frames:
-            publisher.publish(frame)
-        wait_for(
-            lambda: len(received) >= len(frames) - WINDOW + 1, TIMEOUT, 'every frame published'
-        )
-    finally:
-        spinner.stop()
-        node.destroy_node()
-        source.destroy_node()
-    return received
 
 
 def check_equal(received: list, expected: StreamedKinematics, names: tuple[str, ...]) -> None:
@@ -106,7 +56,7 @@ def test_inverse_kinematics_node_equals_offline_stream_and_flags_untrusted_windo
     foot = [labels.index(m.name) for m in model.markers if m.body == 'RFoot']
     positions[bad, foot] = np.nan
     times = capture.frame_times[:count]
-    received = run_node(
+    received = run_ik_node(
         ros_context,
         [
             Parameter('model', value='custom'),
@@ -116,6 +66,7 @@ def test_inverse_kinematics_node_equals_offline_stream_and_flags_untrusted_windo
             Parameter('window', value=WINDOW),
         ],
         marker_frames(times, capture.point_rate, labels, positions),
+        window=WINDOW,
     )
     logging.disable(logging.WARNING)
     ik = model_inverse_kinematics(model, labels)
@@ -137,7 +88,7 @@ def test_inverse_kinematics_node_takes_the_ik_setup(ros_context, data: Path) -> 
     setup = read_ik_setup(setup_file)
     times, rate, markers = read_trc(folder / 'subject01_walk1.trc')
     frames = np.arange(len(times))[setup.frames(times)][:20]
-    received = run_node(
+    received = run_ik_node(
         ros_context,
         [
             Parameter('model', value=str(model)),
@@ -146,6 +97,7 @@ def test_inverse_kinematics_node_takes_the_ik_setup(ros_context, data: Path) -> 
             Parameter('window', value=WINDOW),
         ],
         marker_frames(times[frames], rate, markers.labels, markers.positions[frames]),
+        window=WINDOW,
     )
     osim = read_osim(model)
     logging.disable(logging.WARNING)

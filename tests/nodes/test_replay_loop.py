@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 from conftest import Spinner, wait_for
+from marker_stream import marker_frames, run_ik_node
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -20,10 +21,8 @@ from std_srvs.srv import Trigger
 from kinestream.core.capture.opensim_files import read_table, read_trc
 from kinestream.nodes.coordinates_replay import CoordinateReplay
 from kinestream.nodes.inverse_dynamics import InverseDynamicsNode
-from kinestream.nodes.inverse_kinematics import InverseKinematicsNode
-from kinestream.nodes.joint_messages import floats, header
 from kinestream.nodes.muscle_forces import MuscleForcesNode
-from kinestream_msgs.msg import JointKinematics, MarkerFrame, MuscleForces
+from kinestream_msgs.msg import MuscleForces
 from kinestream_msgs.srv import Seek
 
 if TYPE_CHECKING:
@@ -236,47 +235,16 @@ def test_inverse_kinematics_starts_each_pass_afresh(ros_context: object, data: P
     folder = data / 'opensim' / 'gait2392_id'
     times, rate, markers = read_trc(folder / 'subject01_walk1.trc')
     frames, window = 20, 9
-    node = InverseKinematicsNode(
-        context=ros_context,
-        parameter_overrides=[
-            Parameter('model', value=str(folder / 'OutputReference' / 'subject01_simbody.osim')),
-            Parameter('window', value=window),
-        ],
+    model = folder / 'OutputReference' / 'subject01_simbody.osim'
+    once = marker_frames(times[:frames], rate, markers.labels, markers.positions[:frames])
+    received = run_ik_node(
+        ros_context,
+        [Parameter('model', value=str(model)), Parameter('window', value=window)],
+        once + once,
+        window=window,
+        passes=2,
     )
-    source = Node('loop_markers', context=ros_context)
-    received: list[JointKinematics] = []
-    source.create_subscription(JointKinematics, 'kinematics/joint_kinematics', received.append, QOS)
-    publisher = source.create_publisher(MarkerFrame, 'mocap/markers', QOS)
-    spinner = Spinner(ros_context, [node, source])
-    try:
-        wait_for(
-            lambda: (
-                publisher.get_subscription_count()
-                and node.count_subscribers('kinematics/joint_kinematics')
-            ),
-            TIMEOUT,
-            'discovery',
-        )
-        for _ in range(2):
-            for k in range(frames):
-                frame = markers.positions[k]
-                publisher.publish(
-                    MarkerFrame(
-                        header=header(float(times[k]), 'lab'),
-                        frame_index=k,
-                        rate=rate,
-                        labels=list(markers.labels),
-                        positions=floats(frame.reshape(-1)),
-                        valid=np.isfinite(frame).all(axis=1).tolist(),
-                        residuals=floats(np.full(len(markers.labels), np.nan)),
-                    )
-                )
-        published = frames - window + 1
-        wait_for(lambda: len(received) >= 2 * published, TIMEOUT, 'two passes of kinematics')
-    finally:
-        spinner.stop()
-        node.destroy_node()
-        source.destroy_node()
+    published = frames - window + 1
     first, second = received[:published], received[published : 2 * published]
     assert [stamp(m) for m in second] == [stamp(m) for m in first]
     for again, message in zip(second, first, strict=True):
