@@ -72,7 +72,6 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
     with NodeProcesses() as graph:
         graph.start(
             'recorder',
-            'recorder',
             {
                 'output': str(bag),
                 'finish_on_status': MOCAP_STATUS.name,
@@ -80,7 +79,6 @@ def graph_run(workdir: Path, index: int, *, preload_mb: float = 256.0) -> tuple[
             },
         )
         graph.start(
-            'replay',
             'replay',
             {
                 'file': str(C3D),

@@ -244,21 +244,27 @@ RIDE_SAFETY = GraphNode(
     held=(SAFETY,),
     per_frame=(SAFETY,),
 )
-RECORDER = 'recorder'
+#: The inverse kinematics node, without its lag: a graph takes :func:`inverse_kinematics`.
+INVERSE_KINEMATICS = GraphNode(
+    process='inverse_kinematics',
+    name='inverse_kinematics',
+    publishes=(STATES, KINEMATICS),
+    subscribes=(MARKERS,),
+    held=(STATES, KINEMATICS),
+    per_frame=(STATES, KINEMATICS),
+)
+#: The recorder, without its topics: a graph takes it with :meth:`Graph.with_recorder`.
+RECORDER = GraphNode(process='recorder', name='recorder')
+#: The bag player, without its stream: :func:`playback_graph` gives it the recording's.
+PLAYER = GraphNode(process='player', name='player', status=PLAYER_STATUS)
+#: The viewers, which take whatever topics they find and hold nobody back.
+DASHBOARD = GraphNode(process='dashboard', name='dashboard')
+FOXGLOVE_BRIDGE = GraphNode(process='foxglove_bridge', name='foxglove_bridge')
 
 
 def inverse_kinematics(*, window: int) -> GraphNode:
     """The inverse kinematics node with a derivative window of ``window`` frames (odd)."""
-    outputs = (STATES, KINEMATICS)
-    return GraphNode(
-        process='inverse_kinematics',
-        name='inverse_kinematics',
-        publishes=outputs,
-        subscribes=(MARKERS,),
-        held=outputs,
-        per_frame=outputs,
-        lag=window - 1,
-    )
+    return replace(INVERSE_KINEMATICS, lag=window - 1)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -325,7 +331,7 @@ class Graph:
 
     def with_recorder(self) -> Graph:
         """The graph with a recorder (process and node ``recorder``) taking :meth:`recorded`."""
-        recorder = GraphNode(process=RECORDER, name=RECORDER, subscribes=self.recorded())
+        recorder = replace(RECORDER, subscribes=self.recorded())
         return replace(self, nodes=(*self.nodes, recorder))
 
     @property
@@ -402,6 +408,4 @@ def ride_graph() -> Graph:
 def playback_graph(topics: Iterable[Topic]) -> Graph:
     """A recording's ``topics`` played back (the bag player's stream)."""
     stream = tuple(topics)
-    return Graph(
-        streamer=_streamer('player', 'player', stream, PLAYER_STATUS), status_recorded=False
-    )
+    return Graph(streamer=replace(PLAYER, publishes=stream, held=stream), status_recorded=False)

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 import yaml
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import RECORDER
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Sequence
@@ -214,7 +215,7 @@ def record(argv: list[str]) -> int:
     if args.topics:
         parameters['topics'] = args.topics
     with NodeProcesses() as graph:
-        process = graph.start('recorder', 'recorder', parameters)
+        process = graph.start(RECORDER.process, parameters)
         deadline = time.monotonic() + args.duration if args.duration > 0 else None
         try:
             while process.poll() is None and (deadline is None or time.monotonic() < deadline):
@@ -223,7 +224,7 @@ def record(argv: list[str]) -> int:
             # the terminal's Ctrl-C reached the recorder too: let it close its bag, no second signal
             with contextlib.suppress(subprocess.TimeoutExpired):
                 process.wait(timeout=CLOSE_TIMEOUT)
-        code = graph.stop('recorder') if process.poll() is None else process.returncode
+        code = graph.stop(RECORDER.process) if process.poll() is None else process.returncode
     if Path(args.output).is_dir():
         print(bag_summary(args.output))
     return 0 if code in {0, -signal.SIGINT, -signal.SIGTERM} else code

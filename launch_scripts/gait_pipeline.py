@@ -328,11 +328,11 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
     """Run the graph of ``args`` on the nodes' ``model``; its exit code."""
     assignment = {'plates': args.plates.split(',')} if args.plates else {'loads': args.loads}
     extra: dict[str, dict[str, object]] = {
-        'inverse_dynamics': {**model, **assignment},
-        'skeleton': dict(model),  # the model's segments, for 3-D views
+        graph.INVERSE_DYNAMICS.process: {**model, **assignment},
+        graph.SKELETON_VIEW.process: dict(model),  # the model's segments, for 3-D views
     }
     if args.muscles:
-        extra['muscle_forces'] = {
+        extra[graph.MUSCLE_FORCES.process] = {
             **model,
             'method': args.muscles,
             'p': args.p,
@@ -340,7 +340,7 @@ def run(args: argparse.Namespace, model: dict[str, object]) -> int:
             'physiology': muscle_physiology(args.model),
         }
         if args.muscles == 'music':
-            extra['muscle_forces'] |= {'k1': args.density[0], 'k2': args.density[1]}
+            extra[graph.MUSCLE_FORCES.process] |= {'k1': args.density[0], 'k2': args.density[1]}
             prepare_music(args, model)
     if args.coordinates:
         parameters: dict[str, object] = {

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Self
 
 from kinestream.core.bag.summary import bag_summary
-from kinestream.core.graph import RECORDER
+from kinestream.core.graph import DASHBOARD, FOXGLOVE_BRIDGE, RECORDER
 from kinestream.nodes.network import DISCOVERY_RANGES, network_environment
 
 if TYPE_CHECKING:
@@ -76,21 +76,19 @@ class NodeProcesses:
         self._env = graph_environment(discovery_range)
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
 
-    def start(
-        self, name: str, module: str, parameters: Mapping[str, object]
-    ) -> subprocess.Popen[bytes]:
-        """Start node module ``kinestream.nodes.<module>`` as process ``name``.
+    def start(self, process: str, parameters: Mapping[str, object]) -> subprocess.Popen[bytes]:
+        """Start node module ``kinestream.nodes.<process>``, known by that name here.
 
         On Linux the node gets SIGTERM if this process dies, even by SIGKILL:
         no node outlives the launch script.
         """
-        process = subprocess.Popen(
-            node_command(module, parameters),
+        child = subprocess.Popen(
+            node_command(process, parameters),
             env=self._env,
             preexec_fn=_die_with_parent,  # noqa: PLW1509 - it only calls prctl
         )
-        self.processes[name] = process
-        return process
+        self.processes[process] = child
+        return child
 
     def wait_any(self, names: list[str] | None = None, *, poll: float = 0.05) -> tuple[str, int]:
         """Wait until one of the processes ``names`` (default all) exits: its name and exit code."""
@@ -252,8 +250,7 @@ def run_stream_graph(
         try:
             if args.record:
                 processes.start(
-                    RECORDER,
-                    RECORDER,
+                    RECORDER.process,
                     {
                         'output': args.record,
                         'finish_on_status': graph.status.name,
@@ -265,19 +262,17 @@ def run_stream_graph(
             for node in graph.nodes:
                 processes.start(
                     node.process,
-                    node.process,
                     {**given.get(node.process, {}), **waits(node.process)},
                 )
             if args.dashboard:
-                processes.start('dashboard', 'dashboard', {'port': args.dashboard})
+                processes.start(DASHBOARD.process, {'port': args.dashboard})
             if args.foxglove:
                 processes.start(
-                    'foxglove_bridge',
-                    'foxglove_bridge',
+                    FOXGLOVE_BRIDGE.process,
                     {'host': args.foxglove_host, 'port': args.foxglove},
                 )
-            processes.start(module, module, streamer)
-            code = processes.finish(main=RECORDER if args.record else module)
+            processes.start(module, streamer)
+            code = processes.finish(main=RECORDER.process if args.record else module)
         except KeyboardInterrupt:
             return 130
     if code == 0 and args.record and args.summary:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import ride_graph
+from kinestream.core.graph import RIDE_SAFETY, ride_graph
 from kinestream.core.ride.assessment import assess_ride
 from kinestream.core.ride.monitor import SIDES, STALE_AFTER
 from kinestream.core.ride.parameters import load_winx
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             'period': args.period,
         },
         nodes={
-            'ride_safety': {
+            RIDE_SAFETY.process: {
                 'period': args.period,
                 'envelope': args.envelope,
                 'stale_after': stale_after(args.rate, args.period),

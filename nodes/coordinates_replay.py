@@ -32,7 +32,7 @@ from kinestream.core.capture.opensim_files import grf_force_plates, read_table
 from kinestream.core.capture.records import Capture, Markers
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.id_tool import smoothed_trajectory
-from kinestream.core.graph import KINEMATICS, KINEMATICS_STATUS, PLATES, STATES
+from kinestream.core.graph import COORDINATES_REPLAY, KINEMATICS, KINEMATICS_STATUS, PLATES, STATES
 from kinestream.core.model.external_loads import (
     external_force_plates,
     load_samples,
@@ -59,7 +59,7 @@ class CoordinateReplay(StreamingNode):
     """Publishes a coordinates file; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('coordinate_replay', **kwargs)
+        super().__init__(COORDINATES_REPLAY.name, **kwargs)
         file = str(self.declare_parameter('file', '').value)
         model = str(self.declare_parameter('model', '').value)
         grf = str(self.declare_parameter('grf', '').value)
@@ -143,7 +143,7 @@ class CoordinateReplay(StreamingNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run the coordinate replay until shut down; 1 on a bad file or parameter."""
-    return run_stream_node(CoordinateReplay, 'coordinate_replay', args)
+    return run_stream_node(CoordinateReplay, COORDINATES_REPLAY.name, args)
 
 
 if __name__ == '__main__':

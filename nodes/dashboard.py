@@ -43,7 +43,16 @@ from sensor_msgs.msg import JointState
 
 from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import DIAGNOSTICS, ENVELOPES, MUSCLES, SAFETY, STATES, TORQUES, VIEWER
+from kinestream.core.graph import (
+    DASHBOARD,
+    DIAGNOSTICS,
+    ENVELOPES,
+    MUSCLES,
+    SAFETY,
+    STATES,
+    TORQUES,
+    VIEWER,
+)
 from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import run_node
 from kinestream_msgs.msg import AnalogFrame, MuscleForces, RideSafety
@@ -112,7 +121,7 @@ class DashboardNode(Node):
     """Serves the dashboard; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('dashboard', **kwargs)
+        super().__init__(DASHBOARD.name, **kwargs)
         host = str(self.declare_parameter('host', '127.0.0.1').value)
         port = int(self.declare_parameter('port', 8080).value)
         history = int(self.declare_parameter('history', 2000).value)
@@ -326,7 +335,7 @@ class _Handler(BaseHTTPRequestHandler):
 
 def main(args: list[str] | None = None) -> int:
     """Run the dashboard until shut down; 1 when it cannot serve."""
-    return run_node(DashboardNode, 'dashboard', args)
+    return run_node(DashboardNode, DASHBOARD.name, args)
 
 
 if __name__ == '__main__':

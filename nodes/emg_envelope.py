@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import ANALOGS, ENVELOPES, INPUT
+from kinestream.core.graph import ANALOGS, EMG_ENVELOPE, ENVELOPES, INPUT
 from kinestream.core.muscles.emg import LiveEnvelope, emg_channels
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats
@@ -35,7 +35,7 @@ class EmgEnvelopeNode(Node):
     """Publishes the EMG envelopes; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('emg_envelope', **kwargs)
+        super().__init__(EMG_ENVELOPE.name, **kwargs)
         self._wanted: list[str] = (
             self.declare_parameter('channels', Parameter.Type.STRING_ARRAY).value or []
         )
@@ -96,7 +96,7 @@ class EmgEnvelopeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the EMG envelope node until shut down."""
-    return run_node(EmgEnvelopeNode, 'emg_envelope', args)
+    return run_node(EmgEnvelopeNode, EMG_ENVELOPE.name, args)
 
 
 if __name__ == '__main__':

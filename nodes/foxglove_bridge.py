@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter
 from kinestream.core.bag.msgdefs import has_leading_header, message_definition
 from kinestream.core.bag.topics import header_stamp_ns
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import FOXGLOVE_BRIDGE
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos_profiles import recording_qos
@@ -42,7 +43,7 @@ class FoxgloveBridge(Node):
     """Serves the graph's topics to Foxglove; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('foxglove_bridge', **kwargs)
+        super().__init__(FOXGLOVE_BRIDGE.name, **kwargs)
         host = str(self.declare_parameter('host', '127.0.0.1').value)
         port = int(self.declare_parameter('port', 8765).value)
         topics: list[str] = (
@@ -116,7 +117,7 @@ class FoxgloveBridge(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the bridge until shut down; 1 when it cannot serve."""
-    return run_node(FoxgloveBridge, 'foxglove_bridge', args)
+    return run_node(FoxgloveBridge, FOXGLOVE_BRIDGE.name, args)
 
 
 if __name__ == '__main__':

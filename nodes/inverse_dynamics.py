@@ -55,6 +55,7 @@ from kinestream.core.gait.plates import (
     plate_forces,
     reference_point,
 )
+from kinestream.core.graph import INVERSE_DYNAMICS
 from kinestream.core.model.external_loads import (
     applied_loads,
     column_group,
@@ -82,7 +83,7 @@ class InverseDynamicsNode(Node):
     """Computes generalized forces; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('inverse_dynamics', **kwargs)
+        super().__init__(INVERSE_DYNAMICS.name, **kwargs)
         self._timeout = float(self.declare_parameter('plate_timeout', 3.0).value)
         self._use_plates = bool(self.declare_parameter('use_plates', True).value)
         osim = declare_model(self)
@@ -360,7 +361,7 @@ class InverseDynamicsNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the inverse dynamics node until shut down; 1 on a bad model or parameter."""
-    return run_node(InverseDynamicsNode, 'inverse_dynamics', args)
+    return run_node(InverseDynamicsNode, INVERSE_DYNAMICS.name, args)
 
 
 if __name__ == '__main__':

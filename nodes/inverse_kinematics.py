@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
 from kinestream.core.gait.kinematics import InverseKinematics, StreamingInverseKinematics
-from kinestream.core.graph import INPUT, KINEMATICS, MARKERS, STATES
+from kinestream.core.graph import INPUT, INVERSE_KINEMATICS, KINEMATICS, MARKERS, STATES
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.multibody import build_multibody
 from kinestream.nodes.gate import SubscriberGate
@@ -69,7 +69,7 @@ class InverseKinematicsNode(Node):
     """Solves inverse kinematics; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('inverse_kinematics', **kwargs)
+        super().__init__(INVERSE_KINEMATICS.name, **kwargs)
         weights: list[str] = (
             self.declare_parameter('weights', Parameter.Type.STRING_ARRAY).value or []
         )
@@ -174,7 +174,7 @@ class InverseKinematicsNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the inverse kinematics node until shut down; 1 on a bad model or parameter."""
-    return run_node(InverseKinematicsNode, 'inverse_kinematics', args)
+    return run_node(InverseKinematicsNode, INVERSE_KINEMATICS.name, args)
 
 
 if __name__ == '__main__':

@@ -41,6 +41,7 @@ from sensor_msgs.msg import JointState
 from kinestream.core import graph
 from kinestream.core.capture.timeline import stamp_seconds
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import MUSCLE_FORCES
 from kinestream.core.muscles.music.build import DEFAULT_DENSITY, build_database
 from kinestream.core.muscles.music.recruiter import Music
 from kinestream.core.muscles.pairing import StampPairing
@@ -67,7 +68,7 @@ class MuscleForcesNode(Node):
     """Recruits the muscles of a model for every torque frame (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('muscle_forces', **kwargs)
+        super().__init__(MUSCLE_FORCES.name, **kwargs)
         settings = model_settings(self)
         self.method = str(self.declare_parameter('method', 'polynomial').value)
         p = float(self.declare_parameter('p', 2.0).value)
@@ -209,7 +210,7 @@ class MuscleForcesNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the muscle-force node until shut down; 1 on a bad model or parameter."""
-    return run_node(MuscleForcesNode, 'muscle_forces', args)
+    return run_node(MuscleForcesNode, MUSCLE_FORCES.name, args)
 
 
 if __name__ == '__main__':

@@ -27,7 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy
 
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import PLAYER_STATUS
+from kinestream.core.graph import PLAYER, PLAYER_STATUS
 from kinestream.nodes.bag_qos import qos_from_dict
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos_profiles import stream_profile
@@ -70,7 +70,7 @@ class BagPlayer(StreamingNode):
     """Plays a recording; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('player', **kwargs)
+        super().__init__(PLAYER.name, **kwargs)
         bag = str(self.declare_parameter('bag', '').value)
         topics: list[str] = (
             self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
@@ -118,7 +118,7 @@ class BagPlayer(StreamingNode):
 
 def main(args: list[str] | None = None) -> int:
     """Play until shut down, or until the end with ``exit_on_finish``; 1 on a bad bag."""
-    return run_stream_node(BagPlayer, 'player', args)
+    return run_stream_node(BagPlayer, PLAYER.name, args)
 
 
 if __name__ == '__main__':

@@ -53,7 +53,7 @@ from kinestream.core.bag.msgdefs import has_leading_header, has_leading_stamped_
 from kinestream.core.bag.topics import TopicInfo, first_element_stamp_ns, header_stamp_ns
 from kinestream.core.bag.writer import BagWriter
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import STATUS
+from kinestream.core.graph import RECORDER, STATUS
 from kinestream.nodes.bag_qos import qos_to_dict
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
@@ -71,7 +71,7 @@ class Recorder(Node):
     """Records topics; see the module docstring for its parameters."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('recorder', **kwargs)
+        super().__init__(RECORDER.name, **kwargs)
         output = str(self.declare_parameter('output', '').value)
         topics: list[str] = (
             self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
@@ -291,7 +291,7 @@ def main(args: list[str] | None = None) -> int:
     """Record until shut down (SIGINT, SIGTERM) or until the replay reports it finished."""
     return run_node(
         Recorder,
-        'recorder',
+        RECORDER.name,
         args,
         executor=EventsExecutor,
         done=lambda n: n.done.is_set(),

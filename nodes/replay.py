@@ -44,6 +44,7 @@ from kinestream.core.graph import (
     EVENTS,
     MARKERS,
     MARKERS_VIZ,
+    MOCAP_REPLAY,
     MOCAP_STATUS,
     PLATES,
     ROTATIONS,
@@ -75,7 +76,7 @@ class CaptureReplay(StreamingNode):
     """Publishes a capture frame by frame; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('mocap_replay', **kwargs)
+        super().__init__(MOCAP_REPLAY.name, **kwargs)
         file = str(self.declare_parameter('file', '').value)
         grf = str(self.declare_parameter('grf', '').value)
         loads = str(self.declare_parameter('loads', '').value)
@@ -189,7 +190,7 @@ class CaptureReplay(StreamingNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run the replay node until shut down; 1 on a bad capture file or parameter."""
-    return run_stream_node(CaptureReplay, 'mocap_replay', args)
+    return run_stream_node(CaptureReplay, MOCAP_REPLAY.name, args)
 
 
 if __name__ == '__main__':

@@ -35,7 +35,7 @@ from geometry_msgs.msg import Accel, AccelStamped, Point, Pose, PoseStamped, Qua
 from sensor_msgs.msg import JointState
 
 from kinestream.core.errors import KinestreamError
-from kinestream.core.graph import RIDE_STATES, RIDE_STATUS, SEAT_ACCEL, SEAT_POSE
+from kinestream.core.graph import RIDE_REPLAY, RIDE_STATES, RIDE_STATUS, SEAT_ACCEL, SEAT_POSE
 from kinestream.core.ride.mechanism import COORDINATES, DRIVEN_INDEX
 from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.session import read_profile, ride_stream
@@ -56,7 +56,7 @@ class RideReplay(StreamingNode):
     """Publishes a ride; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('ride_replay', **kwargs)
+        super().__init__(RIDE_REPLAY.name, **kwargs)
         ride = str(self.declare_parameter('ride', '').value)
         params = str(self.declare_parameter('params', '').value)
         trajectory = str(self.declare_parameter('trajectory', '').value)
@@ -142,7 +142,7 @@ class RideReplay(StreamingNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run the ride replay until shut down; 1 on a bad file or parameter."""
-    return run_stream_node(RideReplay, 'ride_replay', args)
+    return run_stream_node(RideReplay, RIDE_REPLAY.name, args)
 
 
 if __name__ == '__main__':

@@ -76,6 +76,7 @@ from kinestream.core.graph import (
     DIAGNOSTICS,
     INPUT,
     RIDE_REPLAY,
+    RIDE_SAFETY,
     RIDE_STATUS,
     SAFETY,
     SEAT_ACCEL,
@@ -139,7 +140,7 @@ class RideSafetyNode(Node):
     """Judges the seat-acceleration stream; see the module docstring for its interface."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('ride_safety', **kwargs)
+        super().__init__(RIDE_SAFETY.name, **kwargs)
         name = str(self.declare_parameter('envelope', 'eager2016').value)
         if name not in ENVELOPES:
             msg = f'parameter envelope: {name!r}; one of {", ".join(ENVELOPES)}'
@@ -458,7 +459,7 @@ def _finish(node: RideSafetyNode) -> int:
 def main(args: list[str] | None = None) -> int:
     """Run the safety monitor until shut down; 1 on a bad parameter."""
     return run_node(
-        RideSafetyNode, 'ride_safety', args, finish=_finish, stopping=RideSafetyNode.stop
+        RideSafetyNode, RIDE_SAFETY.name, args, finish=_finish, stopping=RideSafetyNode.stop
     )
 
 

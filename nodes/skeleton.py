@@ -24,7 +24,7 @@ from visualization_msgs.msg import MarkerArray
 
 from kinestream.core.capture.messages import skeleton_view
 from kinestream.core.capture.timeline import stamp_seconds
-from kinestream.core.graph import INPUT, SKELETON, STATES
+from kinestream.core.graph import INPUT, SKELETON, SKELETON_VIEW, STATES
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.skeleton import skeleton_lines, skeleton_pairs
 from kinestream.nodes.gate import SubscriberGate
@@ -40,7 +40,7 @@ class SkeletonNode(Node):
     """Publishes the skeleton; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
-        super().__init__('skeleton', **kwargs)
+        super().__init__(SKELETON_VIEW.name, **kwargs)
         self.multibody = build_multibody(declare_model(self))
         self.frame_id = str(self.declare_parameter('frame_id', 'lab').value)
         rate = float(self.declare_parameter('viz_rate', 30.0).value)
@@ -71,7 +71,7 @@ class SkeletonNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the skeleton node until shut down; 1 on a bad model."""
-    return run_node(SkeletonNode, 'skeleton', args)
+    return run_node(SkeletonNode, SKELETON_VIEW.name, args)
 
 
 if __name__ == '__main__':

@@ -47,11 +47,13 @@ def run_node(
     The default executor is rclpy's EventsExecutor: it hands each message to
     its callback as it comes, several times faster than the wait-set executors.
 
-    ``stopping(node)`` runs on SIGINT or SIGTERM while the node can still
-    publish: its last word, before it goes. rclpy's own signal handlers,
-    which shut the context down at once, are then not installed; the
-    signals only ask the spinning loop to stop (within :data:`SPIN_PERIOD`),
-    so no callback is ever cut short.
+    SIGINT and SIGTERM only ask the spinning loop to stop (within
+    :data:`SPIN_PERIOD`): rclpy's own signal handlers, which shut the context
+    down at once, are not installed, so no callback is cut short and the
+    executor never waits on a context shut down under it (an RCLError, exit
+    1, when the signal came between its check and its wait).
+    ``stopping(node)`` then runs while the node can still publish: its last
+    word, before it goes.
     ``finish(node)`` runs before the node is destroyed and gives the exit
     code (0 without it); 1 when the node cannot be created (the message names
     the parameter or file at fault).
@@ -61,12 +63,9 @@ def run_node(
     if warning is not None:
         print(f'{name}: warning: {warning}', file=sys.stderr)
     asked = threading.Event()  # a signal asked the node to stop
-    if stopping is None:
-        rclpy.init(args=args)
-    else:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        for number in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(number, lambda *_: asked.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: asked.set())
     try:
         node = factory()
     except (KinestreamError, ValueError) as err:
@@ -81,7 +80,7 @@ def run_node(
             spinner.spin_once(timeout_sec=SPIN_PERIOD)
         if stopping is not None and asked.is_set():
             stopping(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         if finish is not None:

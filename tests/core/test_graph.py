@@ -7,11 +7,13 @@ from the topology of each graph.
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
 
 import pytest
 
+from kinestream.core import graph as graph_module
 from kinestream.core.graph import (
     DIAGNOSTICS,
     INPUT,
@@ -23,6 +25,7 @@ from kinestream.core.graph import (
     STATUS,
     TOPICS,
     Graph,
+    GraphNode,
     Qos,
     Topic,
     capture_graph,
@@ -105,6 +108,13 @@ def test_graph_every_taken_topic_has_one_publisher(graph: Graph) -> None:
             assert len(graph.publishers(taken)) == 1, (node.process, taken.name)
     processes = [n.process for n in graph.processes]
     assert len(set(processes)) == len(processes)
+
+
+def test_graph_nodes_are_node_modules_named_once() -> None:
+    nodes = [v for v in vars(graph_module).values() if isinstance(v, GraphNode)]
+    assert len({n.process for n in nodes}) == len(nodes) == len({n.name for n in nodes}) == 13
+    for node in nodes:
+        assert importlib.util.find_spec(f'kinestream.nodes.{node.process}') is not None, node
 
 
 def test_graph_node_unknown_process_raises() -> None:

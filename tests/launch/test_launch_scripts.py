@@ -124,10 +124,9 @@ def test_recorder_killed_keeps_what_it_flushed(tmp_path: Path, data: Path) -> No
     bag = tmp_path / 'bag'
     with NodeProcesses() as graph:
         recorder = graph.start(
-            'recorder', 'recorder', {'output': str(bag), 'flush_period': 0.2, 'chunk_size': 65536}
+            'recorder', {'output': str(bag), 'flush_period': 0.2, 'chunk_size': 65536}
         )
         graph.start(
-            'replay',
             'replay',
             {
                 'file': str(data / 'custom' / 'Record_12.c3d'),

@@ -117,7 +117,7 @@ def test_replay_rate_one_follows_the_capture_clock(ros_context, data: Path) -> N
     }
     try:
         with NodeProcesses() as graph:
-            graph.start('replay', 'replay', replay)
+            graph.start('replay', replay)
             wait_for(lambda: len(arrivals) == 203, TIMEOUT, 'every frame')
     finally:
         spinner.stop()
