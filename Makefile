@@ -79,7 +79,12 @@ $(VENV)-opensim/.ok:
 	$(VENV)-opensim/bin/pip install --quiet --disable-pip-version-check opensim==4.6 && touch $@ \
 		|| echo 'opensim 4.6 could not be installed: benchmarks skip the OpenSim column'
 
-bench: setup
+# solvers the benchmarks compare ours with, in the main venv (bench only)
+$(VENV)/.bench: $(VENV)/.deps bench/requirements.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -r bench/requirements.lock
+	touch $@
+
+bench: setup $(VENV)/.bench
 	-$(MAKE) --no-print-directory $(VENV)-opensim/.ok
 	$(PY) bench/replay_record.py
 	$(PY) bench/inverse_dynamics.py
@@ -88,6 +93,7 @@ bench: setup
 	$(PY) bench/music.py
 	$(PY) bench/ride.py
 	$(PY) bench/custom.py
+	$(PY) bench/latency.py
 
 lint: setup
 	$(VENV)/bin/ruff check core nodes launch_scripts tests bench tools msgs kinestream

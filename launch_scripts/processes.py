@@ -152,6 +152,20 @@ class NodeProcesses:
             self.stop_all()
 
 
+def node_processes(parent: int) -> dict[int, str]:
+    """The node module (``kinestream.nodes.X``) of each child process of ``parent``, by pid."""
+    found = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            command = (stat.parent / 'cmdline').read_bytes().split(b'\0')
+        except (OSError, IndexError):
+            continue
+        if ppid == parent and b'-m' in command:
+            found[int(stat.parent.name)] = command[command.index(b'-m') + 1].decode()
+    return found
+
+
 def _die_with_parent() -> None:
     """In the child, before exec: ask Linux to send SIGTERM when the parent dies."""
     if sys.platform.startswith('linux'):

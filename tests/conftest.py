@@ -149,17 +149,3 @@ def decoded(bag: Path, topic: str) -> list[Any]:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
             messages += [m for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
     return messages
-
-
-def node_processes(parent: int) -> dict[int, str]:
-    """The node module (``kinestream.nodes.X``) of each child process of ``parent``, by pid."""
-    found = {}
-    for stat in Path('/proc').glob('[0-9]*/stat'):
-        try:
-            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
-            command = (stat.parent / 'cmdline').read_bytes().split(b'\0')
-        except (OSError, IndexError):
-            continue
-        if ppid == parent and b'-m' in command:
-            found[int(stat.parent.name)] = command[command.index(b'-m') + 1].decode()
-    return found

@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
-from conftest import decoded, gentle_ride, node_processes, wait_for
+from conftest import decoded, gentle_ride, wait_for
 
-from kinestream.launch.processes import graph_environment
+from kinestream.launch.processes import graph_environment, node_processes
 from kinestream.nodes.network import DECISION_VARIABLE, PROFILE, PROFILE_VARIABLE, RANGE_VARIABLE
 from kinestream.nodes.spin import run_node
 

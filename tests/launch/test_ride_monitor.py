@@ -12,10 +12,11 @@ import signal
 import threading
 from typing import TYPE_CHECKING
 
-from conftest import Spinner, decoded, gentle_ride, node_processes, wait_for
+from conftest import Spinner, decoded, gentle_ride, wait_for
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from kinestream.launch.processes import node_processes
 from kinestream_msgs.msg import RideSafety
 
 if TYPE_CHECKING:

@@ -23,18 +23,16 @@ Criteria (:mod:`.criteria`):
 * :class:`~.criteria.PolynomialCriterion`: ``J = sum |a_i|^p + sum |c_k|^p``
   (OpenSim's ``activation_exponent``; the controls of OpenSim's residual
   actuators take part with the same exponent). p = 2 is one quadratic
-  programme (:mod:`.programme`). It is first solved with the previous frame's
-  active bounds held (:mod:`.active_set`: an equality-constrained solve, a few
-  principal pivots when the set changed, accepted only when the KKT
-  conditions hold: exact, and a fraction of ADMM's time); otherwise by OSQP,
-  warm-started. Other p >= 1 are solved by sequential quadratic programming
-  (:mod:`.sqp`): each step minimises the second-order model of J on the
-  (linear) constraints, then a backtracking line search on J along the step
-  keeps every iterate feasible, so J decreases monotonically.
+  programme per block (:mod:`.programme`), overflow variables included,
+  solved by DAQP (a dual active-set solver for small dense programmes)
+  from the previous frame's active bounds: a few exchanges a frame, within
+  capacity or beyond it. Other p >= 1 are solved by sequential quadratic
+  programming (:mod:`.sqp`): each step minimises the second-order model of J
+  on the (linear) constraints, then a backtracking line search on J along
+  the step keeps every iterate feasible, so J decreases monotonically.
 * :class:`~.criteria.MinMax` (Rasmussen, Damsgaard, Voigt 2001): minimise the
   largest activation t (with the actuators priced as ``sum |c_k|``): a linear
-  programme, solved by HiGHS (ADMM is slow and inexact on linear
-  programmes); then, with those controls and that largest activation, the
+  programme, solved by HiGHS's simplex; then, with those controls and that largest activation, the
   activations of least ``sum a^2`` (the min/max solution is not unique below
   the maximum), a quadratic programme solved by HiGHS's active-set QP solver
   (:mod:`.min_max`, :mod:`.highs`).

@@ -19,12 +19,11 @@ if TYPE_CHECKING:
     BoolArray = npt.NDArray[np.bool_]
     Active = tuple[BoolArray, BoolArray]  # (V,) each: the variables at lower, at upper bound
 
-#: A bound is active when its multiplier exceeds this: relative to 1 + max |h x| in
-#: :func:`pivot`, absolute on OSQP's duals (of programmes scaled to activations).
+#: A bound is active when its multiplier exceeds this, relative to 1 + max |h x|.
 ACTIVE_DUAL = 1e-9
 #: How far past a bound a variable of an equality-constrained solution may be, rounding.
 FEASIBLE = 1e-9
-#: Active-set exchanges tried before ADMM takes the frame.
+#: Active-set exchanges tried before the blocks' programmes take the frame.
 PIVOTS = 4
 
 
@@ -48,7 +47,8 @@ def pivot(
     pivoting), at most ``PIVOTS`` times.
 
     Returns:
-        x (V,), OSQP's duals of [equations; bounds] (E + V,) and the active set;
+        x (V,), the duals of [equations; bounds] (E + V,: -lambda, then > 0 at an
+        upper bound, < 0 at a lower one) and the active set;
         None when no solution was found (h must be positive).
 
     """

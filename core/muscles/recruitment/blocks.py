@@ -19,7 +19,7 @@ from kinestream.core.muscles.recruitment.criteria import MinMax
 from kinestream.core.muscles.recruitment.highs import new_highs
 from kinestream.core.muscles.recruitment.min_max import min_max
 from kinestream.core.muscles.recruitment.programme import Programme
-from kinestream.core.muscles.recruitment.solution import OVERFLOW_TOLERANCE, SolverStatus
+from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.recruitment.sqp import sequential
 
 if TYPE_CHECKING:
@@ -52,7 +52,7 @@ def decompose(pattern: npt.NDArray[np.bool_], *, muscles: int) -> list[Block]:
             continue
         columns = np.flatnonzero(labels[equations:] == label)
         in_block = int(np.sum(columns < muscles))
-        blocks.append(Block(pattern[np.ix_(rows, columns)], rows, columns, in_block))
+        blocks.append(Block(rows, columns, in_block))
     return blocks
 
 
@@ -76,32 +76,27 @@ def unique_point(
 class Block:
     """An independent part of the problem: equations ``rows``, variables ``columns`` of [a, c].
 
-    The first ``muscles`` columns are muscle activations. A frame is solved
-    first without overflow variables (ADMM converges several times faster
-    without them), and with them only when that finds the frame infeasible.
+    The first ``muscles`` columns are muscle activations. Its programme
+    (:class:`~.programme.Programme`, made on first use) is warm-started frame
+    after frame; the min/max criterion goes to HiGHS (:mod:`~.min_max`).
     """
 
     def __init__(
         self,
-        pattern: npt.NDArray[np.bool_],
         rows: npt.NDArray[np.intp],
         columns: npt.NDArray[np.intp],
         muscles: int,
     ) -> None:
         self.rows, self.columns, self.muscles = rows, columns, muscles
         self.equations, self.variables = len(rows), len(columns)
-        self._pattern = pattern
-        self._programmes: dict[bool, Programme] = {}
-        self._overflowed = False  # the last frame needed the overflow
+        self._programme: Programme | None = None
         self._highs: highspy.Highs | None = None
 
-    def programme(self, *, overflow: bool) -> Programme:
-        """The block's programme with or without overflow variables, made on first use."""
-        if overflow not in self._programmes:
-            self._programmes[overflow] = Programme(
-                self._pattern, overflow=overflow, highs=self.highs() if overflow else None
-            )
-        return self._programmes[overflow]
+    def programme(self) -> Programme:
+        """The block's programme, made on first use."""
+        if self._programme is None:
+            self._programme = Programme(self.equations, self.variables)
+        return self._programme
 
     def highs(self) -> highspy.Highs:
         """The block's HiGHS instance, made on first use."""
@@ -137,23 +132,11 @@ class Block:
                 return unique, np.zeros(self.equations), SolverStatus.SOLVED, 0
         if isinstance(criterion, MinMax) and self.muscles and toward is None:
             return min_max(self.highs(), coefficients, target, bounds, muscles=self.muscles)
-        total = 0
-        # a block that overflowed last frame likely does again: skip ADMM's infeasibility proof
-        for overflow in (True,) if self._overflowed else (False, True):
-            programme = self.programme(overflow=overflow)
-            if toward is not None or isinstance(criterion, MinMax) or criterion.p == 2:  # noqa: PLR2004
-                z, status, iterations = programme.least_squares(
-                    coefficients, target, bounds, toward=toward
-                )
-            else:
-                z, status, iterations = sequential(
-                    programme, coefficients, target, bounds, criterion.p
-                )
-            total += iterations
-            if status == SolverStatus.SOLVED:
-                break
-        spill = programme.overflow_of(z)
-        self._overflowed = status == SolverStatus.SOLVED and bool(
-            np.abs(spill).max() > OVERFLOW_TOLERANCE
-        )
-        return z[: self.variables], spill, status, total
+        programme = self.programme()
+        if toward is not None or isinstance(criterion, MinMax) or criterion.p == 2:  # noqa: PLR2004
+            z, status, iterations = programme.least_squares(
+                coefficients, target, bounds, toward=toward
+            )
+        else:
+            z, status, iterations = sequential(programme, coefficients, target, bounds, criterion.p)
+        return z[: self.variables], programme.overflow_of(z), status, iterations

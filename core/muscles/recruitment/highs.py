@@ -1,4 +1,4 @@
-"""HiGHS's active-set QP solver on the programmes where ADMM stalls."""
+"""HiGHS: the min/max criterion's programmes, and a second solver for the tests and bench."""
 
 from __future__ import annotations
 
@@ -44,9 +44,9 @@ def highs_qp(
 ) -> tuple[FloatArray, SolverStatus]:
     """Minimise x.H.x / 2 + linear.x subject to matrix x = target, lower <= x <= upper, H diagonal.
 
-    HiGHS's active-set QP solver: exact where ADMM (OSQP) stalls, as on the
-    min/max's second stage (many activations on their common upper bound, a
-    feasible set that is nearly a point) or under the exact penalty's large costs.
+    HiGHS's active-set QP solver: exact on the min/max's second stage (many
+    activations on their common upper bound, a feasible set that is nearly a
+    point) and under the exact penalty's large costs.
     """
     rows, columns = matrix.shape
     model = highspy.HighsModel()

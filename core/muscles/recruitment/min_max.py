@@ -1,7 +1,7 @@
 """The min/max criterion in two stages: the least largest activation, then its least sum a^2.
 
 Rasmussen, Damsgaard and Voigt (2001). The first stage is a linear
-programme (HiGHS's simplex: ADMM is slow and inexact on linear programmes)
+programme (HiGHS's simplex)
 over [a, c+, c-, s+, s-, t]: minimise the largest activation t, the
 actuators priced as ``sum |c|`` and the overflow by the exact penalty. The
 min/max solution is not unique below the maximum: the second stage, with the

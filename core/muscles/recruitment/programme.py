@@ -1,97 +1,69 @@
-"""One block's quadratic programme, set up once and solved again every frame."""
+"""One block's quadratic programme, solved again every frame by DAQP from the last active set.
+
+Variables z = [x (V), s+ (E), s- (E)]: the block's activations and controls,
+and the overflow of each equation on either side (A x + s+ - s- = target,
+s+, s- >= 0) at an exact penalty, so a frame beyond the muscles' capacity
+is solved as one within it. DAQP (a dual active-set solver for small dense
+programmes; its proximal iterations take the zero curvature of s) starts each
+frame from the bounds active at the last solution: motion is smooth, so a
+frame takes a few exchanges. Chosen by measurement (``make bench``,
+bench/static_optimization.py): on the CusToM side step, several times faster
+than the earlier OSQP with active-set pivoting and HiGHS for the overflow,
+at equal accuracy, and far faster than proxsuite on the same frames.
+"""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import daqp
 import numpy as np
-import osqp
-from scipy import sparse
 
-from kinestream.core.muscles.recruitment.active_set import ACTIVE_DUAL, pivot
-from kinestream.core.muscles.recruitment.highs import highs_qp
 from kinestream.core.muscles.recruitment.solution import SolverStatus
 
 if TYPE_CHECKING:
-    import highspy
     import numpy.typing as npt
-
-    from kinestream.core.muscles.recruitment.active_set import Active
 
     FloatArray = npt.NDArray[np.float64]
 
 #: Cost of 1 N m (or N) of overflow; above every multiplier of a feasible frame.
 PENALTY = 1e4
-OSQP_SETTINGS = {
-    'verbose': False,
-    'eps_abs': 1e-5,
-    'eps_rel': 1e-5,
-    'max_iter': 20000,
-    'polishing': True,
-    'warm_starting': True,
-}
+#: DAQP's primal feasibility tolerance: the equations and bounds to 1e-9.
+PRIMAL_TOLERANCE = 1e-9
+#: Curvature given the overflow variables, so DAQP's hessian is definite and its
+#: solution exact, without proximal iterations: it moves an overflowing equation's
+#: multiplier (the PENALTY) by 1e-6 s, s the overflow, N m: a relative 1e-10 per N m.
+OVERFLOW_CURVATURE = 1e-6
+UNBOUNDED = 1e30  # DAQP's infinity
+# DAQP's constraint senses: an equality; a bound active at its upper, at its lower side
+EQUALITY, ACTIVE_UPPER, ACTIVE_LOWER = 5, 1, 3
+SOLVED = 1  # DAQP's exit flag of an optimal solution
 
 
 class Programme:
-    """One frame's quadratic programme of a block, solved again every frame.
+    """One block's quadratic programme of ``equations`` equations in ``variables`` variables.
 
-    Variables z = [x (V), and with ``overflow`` s+ and s- (E each)]. Without
-    overflow variables: OSQP, with a fixed sparsity pattern (``pattern`` (E, V),
-    the structure of the equations' coefficients of x; constraint rows =
-    [E equations; bounds of z]) and warm-started from the last solution. With
-    them (a frame found infeasible): HiGHS's active-set QP solver, ``highs``,
-    as ADMM stalls on the exact penalty's large linear costs.
+    ``solve`` minimises z.H.z / 2 + linear.z for a diagonal H (the overflow's
+    entries zero), ``least_squares`` sum x^2 or sum (x - toward)^2, each plus
+    the overflow's penalty ``PENALTY (s+ + s-)``.
     """
 
-    def __init__(
-        self,
-        pattern: npt.NDArray[np.bool_],
-        *,
-        overflow: bool,
-        highs: highspy.Highs | None = None,
-    ) -> None:
-        equations, variables = pattern.shape
-        self.equations, self.variables, self.overflow = equations, variables, overflow
-        self.size = variables + (2 * equations if overflow else 0)
-        self._highs = highs
-        self._solver: osqp.OSQP | None = None
-        self._costs = (np.zeros(0), np.zeros(0))  # the solver's hessian diagonal and linear cost
-        self._limits = (np.zeros((0, 2)), np.zeros(0), np.zeros(0))  # bounds, lower, upper rows
-        self._resume = False  # the solver's own iterate is not its last solution: warm-start
-        self._active: Active | None = None
+    def __init__(self, equations: int, variables: int) -> None:
+        self.equations, self.variables = equations, variables
+        self.size = variables + 2 * equations
         self.quadratic = np.zeros(self.size)  # the hessian diagonal of sum x^2
-        self._linear = np.concatenate(
-            [np.zeros(variables), np.full(self.size - variables, PENALTY)]
-        )
         self.quadratic[:variables] = 2.0
-        self._linear.flags.writeable = False
+        self._linear = np.concatenate([np.zeros(variables), np.full(2 * equations, PENALTY)])
         self.quadratic.flags.writeable = False
-        self._start: tuple[FloatArray, FloatArray] | None = None
-        constraint = sparse.csc_matrix(
-            sparse.vstack(
-                [sparse.csc_matrix(pattern.astype(np.float64)), sparse.identity(variables)],
-                format='csc',
-            )
-        )
-        constraint.sort_indices()
-        self.constraint = constraint
-        # the entries of the constraint's data that hold the equations' coefficients
-        rows = constraint.indices
-        chosen = np.flatnonzero(rows < equations)
-        owner = np.repeat(np.arange(variables), np.diff(constraint.indptr))
-        self._chosen, self._rows, self._columns = chosen, rows[chosen], owner[chosen]
+        self._linear.flags.writeable = False
+        self._slack = np.eye(equations)
+        self._overflow = np.arange(variables, self.size)
+        self._sense = self._cold()  # of the last solution: its active bounds
 
-    def limits(self, target: FloatArray, bounds: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Lower and upper bounds of the constraint rows for equations = ``target``."""
-        if not np.array_equal(bounds, self._limits[0]):
-            slack = 2 * self.equations if self.overflow else 0
-            lower = np.concatenate([target, bounds[:, 0], np.zeros(slack)])
-            upper = np.concatenate([target, bounds[:, 1], np.full(slack, np.inf)])
-            self._limits = (bounds.copy(), lower, upper)
-        _, lower, upper = self._limits
-        lower, upper = lower.copy(), upper.copy()
-        lower[: self.equations] = upper[: self.equations] = target
-        return lower, upper
+    def _cold(self) -> npt.NDArray[np.int32]:
+        sense = np.zeros(self.size + self.equations, dtype=np.int32)
+        sense[self.size :] = EQUALITY
+        return sense
 
     def linear(self) -> FloatArray:
         """The linear cost: the exact penalty on the overflow (read-only)."""
@@ -121,11 +93,9 @@ class Programme:
         return self.solve(self.quadratic, linear, coefficients, target, bounds)
 
     def overflow_of(self, z: FloatArray) -> FloatArray:
-        """(E,) s+ - s- of a solution (zero without overflow variables)."""
-        if not self.overflow:
-            return np.zeros(self.equations)
+        """(E,) s+ - s- of a solution."""
         v, e = self.variables, self.equations
-        return z[v : v + e] - z[v + e : v + 2 * e]
+        return z[v : v + e] - z[v + e :]
 
     def solve(
         self,
@@ -135,85 +105,35 @@ class Programme:
         target: FloatArray,
         bounds: FloatArray,
     ) -> tuple[FloatArray, SolverStatus, int]:
-        """Solve with diagonal ``hessian`` (size,); (z, status, iterations).
+        """Solve with diagonal ``hessian`` (size,): (z (size,), status, iterations).
 
-        See the class docstring for the solver used. The status is ``solved`` or
-        ``failed`` (any other of OSQP's: not solved, or inaccurately).
+        Warm-started from the last solution's active bounds; a frame that fails
+        from there is solved again from none. The status is ``solved`` or
+        ``failed``; z is NaN when failed.
         """
-        lower, upper = self.limits(target, bounds)
-        if self.overflow:
-            if self._highs is None:
-                msg = 'internal error: a programme with overflow variables needs HiGHS'
-                raise RuntimeError(msg)
-            eye = np.eye(self.equations)
-            z, status = highs_qp(
-                self._highs,
-                hessian=hessian,
-                linear=linear,
-                matrix=np.hstack([coefficients, eye, -eye]),
-                target=target,
-                lower=lower[self.equations :],
-                upper=upper[self.equations :],
+        upper = np.concatenate([bounds[:, 1], np.full(2 * self.equations, UNBOUNDED), target])
+        lower = np.concatenate([bounds[:, 0], np.zeros(2 * self.equations), target])
+        matrix = np.hstack([coefficients, self._slack, -self._slack])
+        curvature = np.diag(hessian)
+        curvature[self._overflow, self._overflow] += OVERFLOW_CURVATURE
+        total = 0
+        for sense in (self._sense, self._cold()):
+            z, _, flag, info = daqp.solve(
+                curvature,
+                np.array(linear, dtype=np.float64),
+                matrix,
+                upper,
+                lower,
+                sense.copy(),
+                primal_tol=PRIMAL_TOLERANCE,
             )
-            return z, status, 0
-        kept = self._keep_active_set(hessian, linear, coefficients, target, bounds)
-        if kept is not None:
-            return kept, SolverStatus.SOLVED, 0
-        values = self.constraint.data.copy()
-        values[self._chosen] = coefficients[self._rows, self._columns]
-        if self._solver is None:
-            self._solver = osqp.OSQP()
-            self._solver.setup(
-                P=sparse.csc_matrix(
-                    (hessian, np.arange(self.size), np.arange(self.size + 1)),
-                    shape=(self.size, self.size),
-                ),
-                q=linear,
-                A=sparse.csc_matrix((values, self.constraint.indices, self.constraint.indptr)),
-                l=lower,
-                u=upper,
-                **OSQP_SETTINGS,
-            )
-            self._costs = (hessian, linear)
-        elif np.array_equal(hessian, self._costs[0]) and np.array_equal(linear, self._costs[1]):
-            self._solver.update(l=lower, u=upper, Ax=values)
-        else:
-            self._solver.update(q=linear, l=lower, u=upper, Px=hessian, Ax=values)
-            self._costs = (hessian, linear)
-        if self._resume and self._start is not None:
-            self._solver.warm_start(x=self._start[0], y=self._start[1])
-        result = self._solver.solve(raise_error=False)
-        solved = str(result.info.status) == SolverStatus.SOLVED
-        status = SolverStatus.SOLVED if solved else SolverStatus.FAILED
-        self._resume = not solved
-        if solved:
-            self._start = (result.x, result.y)
-            duals = result.y[self.equations :]  # of the bound rows: < 0 lower, > 0 upper active
-            self._active = (duals < -ACTIVE_DUAL, duals > ACTIVE_DUAL)
-        return np.asarray(result.x), status, int(result.info.iter)
-
-    def _keep_active_set(
-        self,
-        hessian: FloatArray,
-        linear: FloatArray,
-        coefficients: FloatArray,
-        target: FloatArray,
-        bounds: FloatArray,
-    ) -> FloatArray | None:
-        """The solution from the last solution's active bounds (:func:`pivot`), else None.
-
-        Motion is smooth, so the active set changes little from frame to frame;
-        when a few exchanges do not find it, ADMM solves the frame.
-        """
-        if self._active is None:
-            return None
-        h, g = hessian[: self.variables], linear[: self.variables]
-        if not np.all(h > 0):
-            return None
-        pivoted = pivot(h, g, coefficients, target, bounds, active=self._active)
-        if pivoted is None:
-            return None
-        x, duals, self._active = pivoted
-        self._start = (x, duals)
-        self._resume = True  # the solver's own iterate is older than this solution
-        return x
+            total += int(info['iterations'])
+            if flag == SOLVED:
+                duals = np.asarray(info['lam'])[: self.size]
+                warm = self._cold()
+                warm[: self.size][duals > 0] = ACTIVE_UPPER
+                warm[: self.size][duals < 0] = ACTIVE_LOWER
+                self._sense = warm
+                return np.asarray(z, dtype=np.float64), SolverStatus.SOLVED, total
+        self._sense = self._cold()
+        return np.full(self.size, np.nan), SolverStatus.FAILED, total

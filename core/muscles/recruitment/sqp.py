@@ -25,6 +25,10 @@ MAX_STEPS = 50  # SQP steps
 TINY = 1e-6  # smallest |x| in J's derivatives, and the shortest line-search step
 ARMIJO = 1e-4  # sufficient decrease of the line search, relative to the slope
 STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
+#: Smallest curvature of the model, relative to its largest: for a large p, |x|^(p - 2)
+#: spans many decades (1e-58 to 1e3 at p = 32), which no QP solver takes; the floor
+#: changes the steps only, never the optimum they lead to (the gradient is J's own).
+CURVATURE_FLOOR = 1e-8
 
 
 def sequential(
@@ -62,14 +66,15 @@ def sequential(
         gradient = np.zeros_like(z)
         hessian = np.zeros_like(z)
         gradient[decision] = p * magnitude ** (p - 1) * np.sign(z[decision]) / scale
-        hessian[decision] = p * (p - 1) * magnitude ** (p - 2) / scale
+        curvature = p * (p - 1) * magnitude ** (p - 2) / scale
+        hessian[decision] = np.maximum(curvature, CURVATURE_FLOOR * curvature.max())
         candidate, status, iterations = programme.solve(
             hessian, gradient - hessian * z + penalty, coefficients, target, bounds
         )
         total += iterations
         if status != SolverStatus.SOLVED:
-            # HiGHS can cycle on a degenerate step (overflow's exact penalty): the last
-            # iterate is feasible and no worse than the p = 2 start; it stands
+            # a step that fails leaves the last iterate: feasible, and no worse than
+            # the p = 2 start; it stands
             break
         direction = candidate - z
         now, slope = cost(z), float((gradient + penalty) @ direction)

@@ -22,7 +22,7 @@ def test_active_set_finds_the_bound_that_holds() -> None:
     np.testing.assert_allclose(x, [0.5, 1.5], atol=1e-12)
     assert at_lower.tolist() == [False, False]
     assert at_upper.tolist() == [True, False]
-    # OSQP's convention: the equation's dual -lambda (2 x2 = lambda = 3), then the
+    # the duals: the equation's -lambda (2 x2 = lambda = 3), then the
     # bounds' (> 0 at an upper bound): -(2 x1 - lambda) = 2 for x1, 0 for the free x2
     np.testing.assert_allclose(duals, [-3.0, 2.0, 0.0], atol=1e-12)
 

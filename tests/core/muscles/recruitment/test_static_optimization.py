@@ -75,19 +75,19 @@ def test_recruitment_matches_opensim_static_optimization(so) -> None:
     assert np.median(difference) < 2.0
 
 
-def test_recruitment_active_set_solutions_equal_fresh_admm_ones(so) -> None:
-    """Frames solved from the previous frame's active set equal ADMM from scratch."""
+def test_recruitment_warm_started_solutions_equal_cold_ones(so) -> None:
+    """Frames solved from the previous frame's active set equal the same frames from none."""
     paths, actuators, trial, _ = so
     streaming = StaticOptimization(paths, actuators)
-    kept = 0
+    warm = cold = 0
     for k in range(0, len(trial.times), 5):
         frame = trial.q[k], trial.u[k], trial.tau[k]
         solution = streaming.solve(*frame)
-        kept += solution.iterations == 0  # no ADMM iteration: the active set gave it
-        fresh = StaticOptimization(paths, actuators).solve(*frame)  # OSQP, polished
-        np.testing.assert_allclose(solution.activations, fresh.activations, atol=2e-5)
-        np.testing.assert_allclose(solution.actuator_forces, fresh.actuator_forces, atol=1e-2)
-    assert kept > 0
+        fresh = StaticOptimization(paths, actuators).solve(*frame)
+        warm, cold = warm + solution.iterations, cold + fresh.iterations
+        np.testing.assert_allclose(solution.activations, fresh.activations, atol=1e-7)
+        np.testing.assert_allclose(solution.actuator_forces, fresh.actuator_forces, atol=1e-5)
+    assert warm < cold / 2
 
 
 def _frames(so, count: int = 6):
