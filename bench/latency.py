@@ -92,29 +92,36 @@ TRIALS = (
 
 @dataclass(slots=True)
 class Arrivals:
-    """When each frame came on each topic, s (monotonic clock), pass by pass."""
+    """When each frame came on each topic, s (monotonic clock), pass by pass.
+
+    A topic's passes are counted on its own stream (its stamps go back at each
+    loop), so an output late by more than a pass still meets its own markers.
+    """
 
     lock: threading.Lock = field(default_factory=threading.Lock)
     markers: list[dict[int, float]] = field(default_factory=list)  # per pass: stamp ns -> s
     outputs: dict[str, list[tuple[int, int, float]]] = field(default_factory=dict)
     solve: list[float] = field(default_factory=list)  # the muscle node's solve time, s
-    last_stamp: int = -1
+    last: dict[str, int] = field(default_factory=dict)  # each topic's last stamp, ns
+    passes: dict[str, int] = field(default_factory=dict)  # each topic's pass so far
+
+    def _pass(self, topic: str, stamp: int) -> int:
+        if stamp <= self.last.get(topic, -1) or topic not in self.passes:
+            self.passes[topic] = self.passes.get(topic, -1) + 1
+        self.last[topic] = stamp
+        return self.passes[topic]
 
     def marker(self, stamp: int) -> None:
         now = time.monotonic()
         with self.lock:
-            if stamp <= self.last_stamp or not self.markers:
+            if self._pass('markers', stamp) == len(self.markers):
                 self.markers.append({})
-            self.last_stamp = stamp
             self.markers[-1][stamp] = now
 
     def output(self, topic: str, stamp: int) -> None:
         now = time.monotonic()
         with self.lock:
-            # a frame's outputs come after its pass's markers: the pass newest with that stamp
-            passes = [p for p, frames in enumerate(self.markers) if stamp in frames]
-            if passes:
-                self.outputs.setdefault(topic, []).append((passes[-1], stamp, now))
+            self.outputs.setdefault(topic, []).append((self._pass(topic, stamp), stamp, now))
 
 
 class Watch(Node):

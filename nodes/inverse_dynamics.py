@@ -88,6 +88,7 @@ class InverseDynamicsNode(Node):
         self._use_plates = bool(self.declare_parameter('use_plates', True).value)
         osim = declare_model(self)
         self.multibody = build_multibody(osim)
+        self._data = self.multibody.model.createData()  # Pinocchio data, reused every frame
         self._assign_plates()
         # the frames to solve, held until their plates have come
         self._buffer: PlateBuffer[JointKinematics] = PlateBuffer(
@@ -305,7 +306,9 @@ class InverseDynamicsNode(Node):
                     t,
                     assignment=self.assignment,
                     external=self._external,
-                    feet=self.multibody.body_origins(q[0], self.feet) if self.auto else None,
+                    feet=self.multibody.body_origins(q[0], self.feet, data=self._data)
+                    if self.auto
+                    else None,
                 )
                 loads, _ = applied_loads(
                     forces, np.array([t]), multibody=self.multibody, q=q, interpolation='linear'
@@ -316,7 +319,7 @@ class InverseDynamicsNode(Node):
                     )
             elif self._use_plates:
                 self._without_plates(t, f'force-plate stream silent for {self._timeout} s')
-            tau = inverse_dynamics(self.multibody, q, u, udot, loads)[0]
+            tau = inverse_dynamics(self.multibody, q, u, udot, loads, data=self._data)[0]
             if not np.isfinite(tau).all():  # non-finite ground reactions: unknown, said so
                 tau = self._invalid(t, 'ground reactions not finite')
         self._gate.publish(self._torques, joint_state(t, frame_id, names, effort=tau))

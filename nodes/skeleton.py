@@ -42,6 +42,7 @@ class SkeletonNode(Node):
     def __init__(self, **kwargs: Any) -> None:  # noqa: ANN401 - rclpy Node options
         super().__init__(SKELETON_VIEW.name, **kwargs)
         self.multibody = build_multibody(declare_model(self))
+        self._data = self.multibody.model.createData()  # Pinocchio data, reused every frame
         self.frame_id = str(self.declare_parameter('frame_id', 'lab').value)
         rate = float(self.declare_parameter('viz_rate', 30.0).value)
         self._interval = 1.0 / rate if rate > 0 else 0.0
@@ -65,7 +66,9 @@ class SkeletonNode(Node):
         if not names_match(self, STATES.relative, message.name, self.multibody.coordinates):
             return
         self._last = t
-        lines = skeleton_lines(self.multibody, np.asarray(message.position), self.pairs)
+        lines = skeleton_lines(
+            self.multibody, np.asarray(message.position), self.pairs, data=self._data
+        )
         self._gate.publish(self._publisher, skeleton_view(t, self.frame_id, lines))
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
+from kinestream.core.model.multibody import cross
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -47,6 +48,8 @@ def inverse_dynamics(
     u: FloatArray,
     udot: FloatArray,
     loads: tuple[BodyLoad, ...] | list[BodyLoad] = (),
+    *,
+    data: pin.Data | None = None,
 ) -> FloatArray:
     """Generalized forces (F, n) that produce udot under gravity and ``loads``.
 
@@ -56,13 +59,16 @@ def inverse_dynamics(
         u: (F, n) speeds, rad/s or m/s.
         udot: (F, n) accelerations, rad/s^2 or m/s^2.
         loads: external loads on bodies, ground frame.
+        data: a Pinocchio data of the model to work in; made when None, which
+            costs milliseconds on a 50-joint model: a caller solving frame by
+            frame keeps one.
 
     Raises:
         ModelError: a load names a body the model does not have.
 
     """
     model = multibody.model
-    data = model.createData()
+    data = model.createData() if data is None else data
     q_pin, v_pin, a_pin = multibody.expand(q, u, udot)
     for load in loads:
         if load.body not in multibody.body_frames:
@@ -72,12 +78,12 @@ def inverse_dynamics(
     frames = [model.frames[multibody.body_frames[load.body]] for load in loads]
     # spatial force about the ground origin, ground axes: (F, p x F + T)
     wrenches = [
-        np.concatenate([load.force, np.cross(load.point, load.force) + load.torque], axis=1)
+        np.concatenate([load.force, cross(load.point, load.force) + load.torque], axis=1)
         for load in loads
     ]
     tau_pin = np.empty_like(q_pin)
     fext = pin.StdVec_Force()
-    fext.extend(pin.Force.Zero() for _ in range(model.njoints))
+    fext.extend([pin.Force.Zero()] * model.njoints)  # copied in: one zero force per joint
     joints = sorted({frame.parentJoint for frame in frames})
     for i in range(q_pin.shape[0]):
         if not loads:

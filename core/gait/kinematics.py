@@ -73,6 +73,7 @@ COST_TOLERANCE = 1e-7  # relative decrease of the cost that ends the iteration
 FIRST_MAX_ITERATIONS = 500
 FIRST_STEP_TOLERANCE = 1e-10
 FIRST_COST_TOLERANCE = 1e-14
+FIRST_FRAMES_KEPT = 16  # first-frame solutions remembered (a loop's, a seek's)
 HEADINGS = 8  # first-frame starts: the reference turned about the vertical every 1/8 turn
 VERTICAL = 0.9  # |cos| between a root rotation axis and gravity for it to be the heading
 TIE = 1e-9  # relative cost difference within which two first-frame minima are equivalent
@@ -226,6 +227,9 @@ class InverseKinematics:
         if self.unknown:
             _once('capture labels the model lacks, ignored: ' + ', '.join(self.unknown))
         self.weights = np.array([float(weights.get(name, default_weight)) for name in self.used])
+        # first frames solved, by their targets and start: a replay that loops or seeks back
+        # meets the same first frame again, and it has the same solution
+        self._first_frames: dict[bytes, FrameFit] = {}
         self.model = pin.Model(multibody.model)
         self.frames = [self._add_marker_frame(by_name[name]) for name in self.used]
         self.data = self.model.createData()
@@ -318,6 +322,7 @@ class InverseKinematics:
             )
             self.model.frames[frame_id] = frame
         self._placements()
+        self._first_frames.clear()
 
     def locations(self) -> FloatArray:
         """(M, 3) current locations of the matched markers in their bodies, m."""
@@ -339,44 +344,53 @@ class InverseKinematics:
 
     def markers_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Marker positions (M, 3) in ground and their Jacobian (3M, n) with respect to q."""
+        positions = self.marker_positions(q)
+        return positions, self._jacobian(q, positions)
+
+    def _jacobian(self, q: FloatArray, positions: FloatArray) -> FloatArray:
+        """(3M, n) Jacobian of the marker positions (M, 3), which are those at q (n,)."""
         q_pin, slopes, _ = self.multibody.terms(q[None, :])
         coupling = slopes[0][:, None] * self.multibody.incidence  # (nv, n)
         pin.computeJointJacobians(self.model, self.data, q_pin[0])
-        positions = self._positions()
         jacobian = self.joints.point_jacobians(self.data, self.joint_of, positions)
-        return positions, jacobian.reshape(-1, self.model.nv) @ coupling
+        return np.asarray(jacobian.reshape(-1, self.model.nv) @ coupling)
 
-    def _evaluate(
+    def _residual(
         self,
         q: FloatArray,
         targets: FloatArray,
         rows: BoolArray,
         sqrt_w: FloatArray,
         task_sqrt: FloatArray,
-        *,
-        anchor: tuple[FloatArray, float],
     ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
-        """Marker errors (M, 3), the weighted residual (R,) and its Jacobian (R, n), and the cost.
+        """Marker positions and errors (M, 3) each, the weighted residual (R,), and the cost.
 
         ``rows``: (3M,) the visible markers' coordinates; ``sqrt_w`` their
-        square-root weights; ``task_sqrt`` (T,) the coordinate tasks'.
-        ``anchor``: the start and the square root of its weight; its rows end
-        the residual, and the cost leaves them out.
+        square-root weights; ``task_sqrt`` (T,) the coordinate tasks', whose
+        rows end the residual.
         """
-        positions, jacobian = self.markers_and_jacobian(q)
+        positions = self.marker_positions(q)
         errors = positions - targets
         residual = errors.reshape(-1)[rows] * sqrt_w
-        weighted = jacobian[rows] * sqrt_w[:, None]
         if self.task_index.size:
             residual = np.concatenate(
                 [residual, task_sqrt * (q[self.task_index] - self.task_values)]
             )
+        return positions, errors, residual, float(residual @ residual)
+
+    def _weighted_jacobian(
+        self,
+        q: FloatArray,
+        positions: FloatArray,
+        rows: BoolArray,
+        sqrt_w: FloatArray,
+        task_sqrt: FloatArray,
+    ) -> FloatArray:
+        """(R, n) Jacobian of :meth:`_residual`'s residual at q (markers at ``positions``)."""
+        weighted = self._jacobian(q, positions)[rows] * sqrt_w[:, None]
+        if self.task_index.size:
             weighted = np.vstack([weighted, self._task_rows * task_sqrt[:, None]])
-        cost = float(residual @ residual)
-        start, anchor_sqrt = anchor
-        residual = np.concatenate([residual, anchor_sqrt * (q - start)])
-        weighted = np.vstack([weighted, anchor_sqrt * np.eye(len(q))])
-        return errors, residual, weighted, cost
+        return weighted
 
     def solve_frame(
         self,
@@ -405,52 +419,56 @@ class InverseKinematics:
         low, high = self.low, self.high
         q = np.clip(np.asarray(q, dtype=np.float64), low, high)
         # a faint pull toward the start: where the markers leave a direction free (a trunk
-        # twisting one way at the lumbar joint and back at the thoracic), it stays where it was
-        anchor = (q.copy(), float(np.sqrt(total * ANCHOR_WEIGHT)))
-        errors, residual, jacobian, cost = self._evaluate(
-            q, targets, rows, sqrt_w, task_sqrt, anchor=anchor
-        )
-        objective = float(residual @ residual)
+        # twisting one way at the lumbar joint and back at the thoracic), it stays where it
+        # was; its weight w adds w |q - start|^2 to the objective, not to the cost
+        held_at = q.copy()
+        pull = total * ANCHOR_WEIGHT
         # the coordinates the visible markers (or tasks) depend on, structurally: at a pose
         # where a coordinate's column happens to vanish (a glenohumeral J1 while J2 is 0) it is
         # still solved for
         observed = self.free & (self._moves[visible].any(axis=0) | self._tasked)
-        j = jacobian[:, observed]
+        diagonal = np.diag_indices(int(observed.sum()))
+
+        def normal_equations(
+            q: FloatArray, positions: FloatArray, residual: FloatArray
+        ) -> tuple[FloatArray, FloatArray]:
+            j = self._weighted_jacobian(q, positions, rows, sqrt_w, task_sqrt)[:, observed]
+            hessian = j.T @ j
+            hessian[diagonal] += pull
+            return hessian, j.T @ residual + pull * (q - held_at)[observed]
+
+        positions, errors, residual, cost = self._residual(q, targets, rows, sqrt_w, task_sqrt)
+        objective = cost + pull * float(np.sum((q - held_at) ** 2))
+        hessian, gradient = normal_equations(q, positions, residual)
         damping = 1e-6
         iterations = 0
         converged = False
         while iterations < max_iterations:
             iterations += 1
-            hessian = j.T @ j
-            gradient = j.T @ residual
             # coordinates held at a range limit that the descent would cross: out of this step
             # (a step clipped at the limit would only creep along it)
             current = q[observed]
             held = ((current <= low[observed]) & (gradient > 0)) | (
                 (current >= high[observed]) & (gradient < 0)
             )
-            moving = ~held
-            step = np.zeros(len(gradient))
-            sub = hessian[np.ix_(moving, moving)]
-            step[moving] = np.linalg.solve(
-                sub + (damping * np.diag(sub) + DAMPING) * np.eye(len(sub)), -gradient[moving]
-            )
+            step = _damped_step(hessian, gradient, ~held, damping)
             trial = q.copy()
             trial[observed] = np.clip(current + step, low[observed], high[observed])
-            trial_errors, trial_residual, trial_jacobian, trial_cost = self._evaluate(
-                trial, targets, rows, sqrt_w, task_sqrt, anchor=anchor
+            trial_positions, trial_errors, trial_residual, trial_cost = self._residual(
+                trial, targets, rows, sqrt_w, task_sqrt
             )
-            trial_objective = float(trial_residual @ trial_residual)
+            trial_objective = trial_cost + pull * float(np.sum((trial - held_at) ** 2))
             if trial_objective <= objective:
                 moved = np.abs(trial - q).max()
                 decrease = objective - trial_objective
                 q, errors, residual = trial, trial_errors, trial_residual
                 objective, cost = trial_objective, trial_cost
-                j = trial_jacobian[:, observed]
                 damping = max(damping / 10, 1e-12)
                 if moved < step_tolerance or decrease <= cost_tolerance * objective:
                     converged = True
                     break
+                # the Jacobian only where a next step is taken from
+                hessian, gradient = normal_equations(q, trial_positions, residual)
             else:
                 damping *= 10
                 if damping > STALLED:
@@ -513,11 +531,24 @@ class InverseKinematics:
         earliest start of those within ``NEAR`` of the nearest). Every start has its root
         translations put on the targets' centroid first. Unbounded rotations
         are wrapped to within pi of the reference (of ``start`` when given).
+        The same targets from the same start (a replay looping or seeking back
+        to its first frame) give the solution found the first time, at once.
         """
         base = self.reference if start is None else np.asarray(start, dtype=np.float64)
         base = np.clip(base, self.low, self.high)
+        key = bytes([start is None]) + np.asarray(targets, np.float64).tobytes() + base.tobytes()
+        known = self._first_frames.get(key)
+        if known is None:
+            known = self._first_frame(targets, base, searched=start is None)
+            if len(self._first_frames) >= FIRST_FRAMES_KEPT:
+                self._first_frames.pop(next(iter(self._first_frames)))
+            self._first_frames[key] = known
+        return known
+
+    def _first_frame(self, targets: FloatArray, base: FloatArray, *, searched: bool) -> FrameFit:
+        """:meth:`first_frame` from ``base``, turned about the vertical when ``searched``."""
         starts = [self.initial_guess(targets, base)]
-        heading = None if start is not None else self.heading(base)
+        heading = self.heading(base) if searched else None
         if heading is not None:
             turns = base[heading] + 2 * np.pi * np.arange(1, HEADINGS) / HEADINGS
             turns = np.clip(turns, self.low[heading], self.high[heading])
@@ -600,7 +631,7 @@ class InverseKinematics:
         """RMS and largest marker distance (F,) at q (F, n) to matched targets (F, M, 3), m."""
         distances = np.full(targets.shape[:2], np.nan)
         for i in range(q.shape[0]):
-            positions, _ = self.markers_and_jacobian(q[i])
+            positions = self.marker_positions(q[i])
             distances[i] = np.linalg.norm(positions - targets[i], axis=1)
         return np.sqrt(np.nanmean(distances**2, axis=1)), np.nanmax(distances, axis=1)
 
@@ -623,6 +654,21 @@ class KinematicsEstimate:
     udot: FloatArray
     valid: bool
     marker_rms: float
+
+
+def _damped_step(
+    hessian: FloatArray, gradient: FloatArray, moving: BoolArray, damping: float
+) -> FloatArray:
+    """The Levenberg-Marquardt step (k,) of the ``moving`` coordinates, the others 0.
+
+    Solves (H + damping diag(H) + DAMPING I) step = -gradient on the moving ones.
+    """
+    step = np.zeros(len(gradient))
+    sub = hessian[np.ix_(moving, moving)]
+    diagonal = np.diag_indices(len(sub))
+    sub[diagonal] = sub[diagonal] * (1.0 + damping) + DAMPING
+    step[moving] = np.linalg.solve(sub, -gradient[moving])
+    return step
 
 
 class StreamingInverseKinematics:

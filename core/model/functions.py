@@ -199,6 +199,10 @@ def scalar_value_and_derivatives(function: Function, x: float) -> tuple[float, f
         return function.scale * f, function.scale * d1, function.scale * d2
     if isinstance(function, SimmSpline):
         return function.one(x)
+    if isinstance(function, Linear):  # a sign or a ratio: most couplings
+        return function.slope * x + function.intercept, function.slope, 0.0
+    if isinstance(function, Constant):
+        return function.value, 0.0, 0.0
     values = value_and_derivatives(function, np.array([x]))
     return float(values[0][0]), float(values[1][0]), float(values[2][0])
 

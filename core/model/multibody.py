@@ -93,28 +93,34 @@ class Multibody:
     def terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(F, nv) Pinocchio configuration f_k(q), and the first and second derivatives of f_k."""
         x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
-        q_pin = x.copy()
-        slopes = np.ones_like(x)
-        curvatures = np.zeros_like(x)
-        one = x.shape[0] == 1  # one frame (inverse kinematics): plain floats
-        for k in self.coupled:
-            if one:
+        q_pin = x  # a copy already: fancy indexing
+        slopes = np.ones(x.shape)
+        curvatures = np.zeros(x.shape)
+        if x.shape[0] == 1:  # one frame (inverse kinematics): plain floats
+            row = x[0].tolist()
+            for k in self.coupled:
                 q_pin[0, k], slopes[0, k], curvatures[0, k] = scalar_value_and_derivatives(
-                    self.functions[k], float(x[0, k])
+                    self.functions[k], row[k]
                 )
-            else:
-                q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
-                    self.functions[k], x[:, k]
-                )
+            return q_pin, slopes, curvatures
+        for k in self.coupled:
+            q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
+                self.functions[k], x[:, k]
+            )
         return q_pin, slopes, curvatures
 
     def coupling(self, q: FloatArray) -> FloatArray:
         """(F, nv) df_k/dq of each Pinocchio dof with respect to its driving coordinate."""
         return self.terms(q)[1]
 
-    def body_origins(self, q: FloatArray, bodies: Sequence[str]) -> dict[str, FloatArray]:
-        """Ground-frame origins (3,) of ``bodies`` at coordinates q (n,), m."""
-        data = self.model.createData()
+    def body_origins(
+        self, q: FloatArray, bodies: Sequence[str], *, data: pin.Data | None = None
+    ) -> dict[str, FloatArray]:
+        """Ground-frame origins (3,) of ``bodies`` at coordinates q (n,), m.
+
+        ``data``: a Pinocchio data of the model to work in (made when None).
+        """
+        data = self.model.createData() if data is None else data
         q_pin, _, _ = self.terms(np.asarray(q, dtype=np.float64)[None, :])
         pin.framesForwardKinematics(self.model, data, q_pin[0])
         return {b: np.array(data.oMf[self.body_frames[b]].translation) for b in bodies}
@@ -160,7 +166,8 @@ class JointFrames:
 
     def placements(self, data: pin.Data) -> tuple[FloatArray, FloatArray]:
         """(J, 3, 3) rotations and (J, 3) origins of the joint frames in ground (``oMi``)."""
-        oMi = np.stack([data.oMi[j].homogeneous for j in self.joints])
+        placements = data.oMi
+        oMi = np.array([placements[j].np for j in self.joints])  # (J, 4, 4), homogeneous
         return oMi[:, :3, :3], oMi[:, :3, 3]
 
     def jacobians(self, data: pin.Data) -> FloatArray:
@@ -196,8 +203,9 @@ class JointFrames:
 
         Each joint's Jacobian gives the velocity of a point p on it as v_O + w x p.
         """
-        jacobians = self.jacobians(data)[joint_of]
-        return np.asarray(jacobians[:, :3] - cross(positions[:, :, None], jacobians[:, 3:]))
+        linear, angular = data.J[None, :3], data.J[None, 3:]  # (1, 3, nv), every dof
+        moved = linear - cross(positions[:, :, None], angular)  # (P, 3, nv)
+        return np.asarray(moved * self.masks[joint_of][:, None, :])
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:

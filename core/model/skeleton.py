@@ -37,9 +37,19 @@ def skeleton_pairs(multibody: Multibody) -> list[tuple[int, int]]:
     return pairs
 
 
-def skeleton_lines(multibody: Multibody, q: FloatArray, pairs: list[tuple[int, int]]) -> FloatArray:
-    """(S, 2, 3) ends of the skeleton's segments at coordinates q (n,), ground frame, m."""
-    data = multibody.model.createData()
+def skeleton_lines(
+    multibody: Multibody,
+    q: FloatArray,
+    pairs: list[tuple[int, int]],
+    *,
+    data: pin.Data | None = None,
+) -> FloatArray:
+    """(S, 2, 3) ends of the skeleton's segments at coordinates q (n,), ground frame, m.
+
+    ``data``: a Pinocchio data of the model to work in; made when None (milliseconds
+    on a 50-joint model: a caller drawing frame by frame keeps one).
+    """
+    data = multibody.model.createData() if data is None else data
     q_pin, _, _ = multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
     pin.framesForwardKinematics(multibody.model, data, q_pin[0])
     lines = np.array(
