@@ -205,9 +205,17 @@ def report(trial: Trial, arrivals: Arrivals, spare: str) -> bool:
         ]
         p99[label] = float(np.percentile(values, 99)) * 1e3 if values else np.inf
         print(f'  {label:34} {percentiles(values)}')
-    expected = len(anchors)
-    drops = {t: expected - sum(k in anchors for k in arrival.get(t, {})) for t in arrival}
-    print(f'  frames dropped of {expected}: ' + ', '.join(f'{t} {n}' for t, n in drops.items()))
+    # of the passes each output stream went beyond (the last ones may not have come yet)
+    drops, expected = {}, {}
+    for topic, seen in arrival.items():
+        done = {k for k in anchors if k[0] < arrivals.passes.get(topic, 0)}
+        expected[topic] = len(done)
+        drops[topic] = len(done - set(seen))
+    print(
+        '  frames dropped: '
+        + ', '.join(f'{t} {n} of {expected[t]}' for t, n in drops.items())
+        + ' (the passes each output went beyond)'
+    )
     total = sorted(
         (anchors[k], t - anchors[k]) for k, t in arrival.get('forces', {}).items() if k in anchors
     )

@@ -85,7 +85,18 @@ def _lines(path: Path) -> list[str]:
 
 
 def _numbers(path: Path, rows: list[str], first_line: int, width: int) -> FloatArray:
-    """Parse tab- or space-separated rows; empty cells become NaN."""
+    """Parse tab- or space-separated rows; empty cells become NaN.
+
+    A table of ``width`` numbers in every row is read in one conversion; any
+    other (empty cells, short or long rows, a cell that is not a number) row
+    by row, which names the line at fault.
+    """
+    tokens = ' '.join(rows).split()
+    if len(tokens) == len(rows) * width:
+        try:
+            return np.array(tokens, dtype=np.float64).reshape(len(rows), width)
+        except ValueError:
+            pass  # a cell that is not a number: found and named below
     data = np.full((len(rows), width), np.nan)
     for i, row in enumerate(rows):
         cells = row.split('\t') if '\t' in row else row.split()

@@ -174,3 +174,27 @@ def test_kinematics_unbounded_rotation_goes_on_through_pi(data: Path) -> None:
     result = ik.solve(targets, q[0])
     np.testing.assert_allclose(result.q, q, atol=1e-6)
     assert result.rms.max() < 1e-7
+
+
+def test_kinematics_first_frame_of_a_loop_is_remembered(so_model, data: Path, monkeypatch) -> None:
+    """A replay that loops meets its first frame again: the same fit, without solving it."""
+    osim, multibody = so_model
+    _, q = table(data / 'opensim' / 'reference_geometry' / 'so_trial_coordinates.csv')
+    names = [m.name for m in osim.markers]
+    ik = InverseKinematics(multibody, model_markers(osim), names)
+    targets = ik.markers_and_jacobian(q[0, 1:])[0]
+    first = ik.first_frame(targets)
+    np.testing.assert_allclose(first.q[ik.observable], q[0, 1:][ik.observable], atol=1e-6)
+
+    def unsolvable(*_: object, **__: object) -> None:
+        raise AssertionError
+
+    monkeypatch.setattr(ik, 'solve_frame', unsolvable)
+    assert ik.first_frame(targets) is first
+    with pytest.raises(AssertionError):  # other targets, or the same from a given start
+        ik.first_frame(targets + 0.001)
+    with pytest.raises(AssertionError):
+        ik.first_frame(targets, first.q)
+    ik.set_locations(ik.locations())  # the model's markers moved: solved anew
+    with pytest.raises(AssertionError):
+        ik.first_frame(targets)
