@@ -210,7 +210,7 @@ INVERSE_DYNAMICS = GraphNode(
     name='inverse_dynamics',
     publishes=(TORQUES, RESIDUALS, DIAGNOSTICS),
     subscribes=(KINEMATICS, PLATES),
-    held=(TORQUES, RESIDUALS),
+    held=(TORQUES, RESIDUALS, DIAGNOSTICS),
     per_frame=(TORQUES, RESIDUALS),
 )
 SKELETON_VIEW = GraphNode(
@@ -241,7 +241,7 @@ RIDE_SAFETY = GraphNode(
     name='ride_safety',
     publishes=(SAFETY, DIAGNOSTICS),
     subscribes=(SEAT_ACCEL, RIDE_STATUS),
-    held=(SAFETY,),
+    held=(SAFETY, DIAGNOSTICS),
     per_frame=(SAFETY,),
 )
 #: The inverse kinematics node, without its lag: a graph takes :func:`inverse_kinematics`.

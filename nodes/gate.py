@@ -121,18 +121,27 @@ class SubscriberGate:
 
     Declares the node's ``wait_nodes`` parameter (see the module docstring);
     ``wanted`` and ``timeout`` are its ``wait_for_subscribers`` and ``wait_timeout``.
+    ``side``: publishers held with the others but waited for only by
+    ``wait_nodes`` (a status topic a standalone node's listeners may not take).
     """
 
     def __init__(
-        self, node: Node, publishers: list[Publisher[Any]], *, wanted: int, timeout: float
+        self,
+        node: Node,
+        publishers: list[Publisher[Any]],
+        *,
+        wanted: int,
+        timeout: float,
+        side: Sequence[Publisher[Any]] = (),
     ) -> None:
         self._node = node
         self._publishers = publishers
+        self._held = [*publishers, *side]
         self._wanted = wanted
         entries: list[str] = (
             node.declare_parameter(WAIT_NODES, Parameter.Type.STRING_ARRAY).value or []
         )
-        self._waited = published_only(node, parse_wait_nodes(node, entries), publishers)
+        self._waited = published_only(node, parse_wait_nodes(node, entries), self._held)
         self._deadline = time.monotonic() + timeout
         self._open = wanted <= 0 and not self._waited
         self._queue: deque[tuple[Publisher[Any], Any]] = deque()
@@ -152,12 +161,12 @@ class SubscriberGate:
             primary.get_subscription_count() >= self._wanted
             and all(p.get_subscription_count() >= 1 for p in others)
         )
-        missing = unready(self._node, self._publishers, self._waited)
+        missing = unready(self._node, self._held, self._waited)
         ready = counted and not missing
         if not ready and time.monotonic() < self._deadline:
             return
         if not ready:
-            names = ', '.join(p.topic_name for p in self._publishers)
+            names = ', '.join(p.topic_name for p in self._held)
             absent = f' (not subscribed: {", ".join(missing)})' if missing else ''
             self._node.get_logger().warning(
                 f'{names}: the subscribers waited for did not come{absent}; publishing anyway'

@@ -109,14 +109,15 @@ class InverseDynamicsNode(Node):
         self._residuals = self.create_publisher(
             JointState, graph.RESIDUALS.relative, qos_profile(graph.RESIDUALS.qos)
         )
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, graph.DIAGNOSTICS.relative, qos_profile(graph.DIAGNOSTICS.qos)
+        )
         self._gate = SubscriberGate(
             self,
             [self._torques, self._residuals],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
-        )
-        self._diagnostics = self.create_publisher(
-            DiagnosticArray, graph.DIAGNOSTICS.relative, qos_profile(graph.DIAGNOSTICS.qos)
+            side=[self._diagnostics],
         )
         self._diagnostics_period = float(self.declare_parameter('diagnostics_period', 1.0).value)
         self._diagnosed = -np.inf  # when the diagnostics were last published (monotonic)
@@ -359,7 +360,9 @@ class InverseDynamicsNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         stamp = self._solved if np.isfinite(self._solved) else 0.0
-        self._diagnostics.publish(DiagnosticArray(header=header(stamp, ''), status=[status]))
+        self._gate.publish(
+            self._diagnostics, DiagnosticArray(header=header(stamp, ''), status=[status])
+        )
 
 
 def main(args: list[str] | None = None) -> int:

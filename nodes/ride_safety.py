@@ -186,12 +186,14 @@ class RideSafetyNode(Node):
         self._diagnostics = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS.relative, qos_profile(DIAGNOSTICS.qos)
         )
-        # verdicts wait for their subscribers (a recorder) as the other derived topics do
+        # verdicts and diagnostics wait for their subscribers (a recorder) as the other
+        # derived topics do
         self._gate = SubscriberGate(
             self,
             [self._safety],
             wanted=int(self.declare_parameter('wait_for_subscribers', 0).value),
             timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
+            side=[self._diagnostics],
         )
         self.create_subscription(
             AccelStamped, self._topic, with_message_info(self._receive), qos_profile(INPUT)
@@ -437,7 +439,9 @@ class RideSafetyNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         stamp = 0.0 if np.isnan(status.stamp) else status.stamp
-        self._diagnostics.publish(DiagnosticArray(header=header(stamp, ''), status=[diagnostic]))
+        self._gate.publish(
+            self._diagnostics, DiagnosticArray(header=header(stamp, ''), status=[diagnostic])
+        )
 
     def verdict(self) -> str:
         """The run's verdict and processing time, one line."""

@@ -211,6 +211,7 @@ def test_gait_graph_wait_nodes_name_the_takers() -> None:
     assert recorded.wait_nodes('inverse_dynamics') == [
         '/dynamics/joint_torques=muscle_forces,recorder',
         '/dynamics/residuals=recorder',
+        '/diagnostics=recorder',
     ]
     assert recorded.wait_nodes('skeleton') == ['/kinematics/skeleton=recorder']
     assert recorded.wait_nodes('muscle_forces') == ['/muscles/forces=recorder']
@@ -251,8 +252,10 @@ def test_ride_graph_as_launched() -> None:
         '/ride/seat_accel=recorder,ride_safety',
         '/ride/seat_pose=recorder',
     ]
-    # the verdicts wait for the recorder; the periodic diagnostics are not held
-    assert recorded.wait_nodes('ride_safety') == ['/ride/safety=recorder']
+    # the verdicts and the diagnostics wait for the recorder (the first diagnostics, at the
+    # first sample, were lost when the recorder's subscription came after them)
+    assert recorded.wait_nodes('ride_safety') == ['/ride/safety=recorder', '/diagnostics=recorder']
+    assert ride_graph().wait_nodes('ride_safety') == []  # nobody to wait for without a recorder
 
 
 def test_capture_graph_records_every_stream() -> None:
