@@ -106,9 +106,11 @@ def main() -> int:
             f'OpenSim {opensim["version"]} InverseDynamicsTool:'
             f'         {per_frame * 1e6:8.1f} us/frame'
         )
+        tools = per_frame / (tool_s / frames)
         print(
-            f'speed-up, tool vs tool: {per_frame / (tool_s / frames):6.0f} x;  RNEA vs tool: '
-            f'{per_frame / (rnea_s / frames):6.0f} x  (target >= 100 x)'
+            f'speed-up, tool vs tool: {tools:6.0f} x (target >= 100 x: '
+            f'{"met" if tools >= 100 else "NOT met"});  RNEA vs tool: '
+            f'{per_frame / (rnea_s / frames):6.0f} x'
         )
     osim = read_osim(FOLDER / 'OutputReference' / 'subject01_simbody.osim')
     _, _, markers = read_trc(FOLDER / 'subject01_walk1.trc')
@@ -119,7 +121,8 @@ def main() -> int:
     print(
         f'kinestream IK, {len(ik.used)} markers, {multibody.nq} coordinates: '
         f'{ik_s / len(markers.positions) * 1e3:6.2f} ms/frame '
-        f'({result.iterations.mean():.1f} iterations; target <= 1 ms)'
+        f'({result.iterations.mean():.1f} iterations; target <= 0.3 ms: '
+        f'{"met" if ik_s / len(markers.positions) <= 0.3e-3 else "NOT met"})'
     )
     reference = opensim_run('opensim_ik.py')
     if reference is not None:

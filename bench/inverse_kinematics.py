@@ -81,9 +81,12 @@ def walk() -> None:
         names = list(opensim['coordinates'])
         theirs = theirs[:, [names.index(c) for c in multibody.coordinates]]
         per_frame = float(opensim['seconds']) / int(opensim['frames']) * 1e3
+        ours = best / count * 1e3
+        met = ours <= 0.3 and per_frame / ours >= 10
         print(
             f'OpenSim {opensim["version"]} InverseKinematicsTool, same setup: '
-            f'{per_frame:6.2f} ms/frame ({per_frame / (best / count * 1e3):.1f} x ours)'
+            f'{per_frame:6.2f} ms/frame ({per_frame / ours:.1f} x ours; target ours <= 0.3 ms '
+            f'and >= 10 x: {"met" if met else "NOT met"})'
         )
         columns['OpenSim - reference'] = in_units(theirs - expected, multibody.rotational)
         columns['ours - OpenSim'] = in_units(result.q - theirs, multibody.rotational)
