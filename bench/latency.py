@@ -224,6 +224,13 @@ def report(trial: Trial, arrivals: Arrivals, spare: str) -> bool:
         first = np.median([d for _, d in total[:fifth]]) * 1e3
         last = np.median([d for _, d in total[-fifth:]]) * 1e3
         print(f'  markers -> forces, median of the first fifth {first:.2f} ms, last {last:.2f} ms')
+        # where in its pass each of the slowest 1% of frames is (frame index in the pass)
+        late = sorted(
+            ((t - anchors[k], k) for k, t in arrival.get('forces', {}).items() if k in anchors),
+            reverse=True,
+        )[: max(len(total) // 100, 1)]
+        where = sorted({sorted(arrivals.markers[p]).index(stamp) for _, (p, stamp) in late})
+        print(f'  the slowest 1% of frames are at these frames of their pass: {where}')
     print(f'  muscle node solve time {percentiles(arrivals.solve)} ms (median, p99, max)')
     print(f'  machine: {spare}')
     met = all(n == 0 for n in drops.values()) and p99['markers -> forces'] <= TARGET_P99
@@ -292,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run each trial; print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n', 1)[0])
     parser.add_argument('--seconds', type=float, default=60.0, help='looped run per trial, s')
+    parser.add_argument('--trial', default='', help='only the trials whose name has this')
     args = parser.parse_args(argv)
     environment, _ = network_environment(os.environ)
     os.environ.update(environment)
@@ -302,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
             f'latency, markers to muscle forces at rate 1 ({os.cpu_count()} cores, '
             f'window {WINDOW}: lag {(WINDOW - 1) // 2} frames), {args.seconds:g} s looped per trial'
         )
-        for trial in TRIALS:
+        for trial in [t for t in TRIALS if args.trial in t.name]:
             run(trial, args.seconds, context)
     finally:
         rclpy.try_shutdown(context=context)

@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from kinestream.core.muscles.so_tool import TrialRecruitment
 
 DENSITIES = ((3, 3), (4, 4), (6, 6), (8, 8))
+TARGET_SPEED, TARGET_COST, TARGET_MEDIAN = 3.0, 1.025, 0.04  # x SO, cost/opt, error
 # min/max node problems are linear programmes (~4 ms each): (6,6) would take ~15 min to build
 OTHER = (('p = 3', PolynomialCriterion(3.0), ((3, 3), (6, 6))), ('min/max', MinMax(), ((3, 3),)))
 PASSES = 3
@@ -101,6 +102,7 @@ def main() -> int:
         'cost/opt mean  max | muscles >5%  median | corr'
     )
     print(header)
+    verdicts = []
     for density in DENSITIES:
         with progress_bar() as progress:
             database = build_database(optimization, density=density, progress=progress)
@@ -120,6 +122,20 @@ def main() -> int:
             f'{mean:13.4f} {largest:5.3f} | {past:11.0%} {median:7.1%} | {correlation:.4f}'
             f'  {statuses}'
         )
+        if mean <= TARGET_COST and median <= TARGET_MEDIAN:
+            verdicts.append((so_frame / frame, density))
+    fastest_ok = max(verdicts, default=(0.0, None))
+    met = fastest_ok[0] >= TARGET_SPEED
+    print(
+        f"target: >= {TARGET_SPEED:g}x static optimisation at (6, 6)'s error or better (mean "
+        f'cost/opt <= {TARGET_COST}, median muscle error <= {TARGET_MEDIAN:.0%}): '
+        + (
+            f'met at {fastest_ok[1]}'
+            if met
+            else f'NOT met: at that error MusIC is {fastest_ok[0]:.2f}x (its speed is given up; '
+            'for p = 2 use static optimisation)'
+        )
+    )
     other_criteria(paths, actuators, kinematics, loads)
     return 0
 
