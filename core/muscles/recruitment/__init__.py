@@ -32,10 +32,10 @@ Criteria (:mod:`.criteria`):
   the step keeps every iterate feasible, so J decreases monotonically.
 * :class:`~.criteria.MinMax` (Rasmussen, Damsgaard, Voigt 2001): minimise the
   largest activation t (with the actuators priced as ``sum |c_k|``): a linear
-  programme, solved by HiGHS's simplex; then, with those controls and that largest activation, the
-  activations of least ``sum a^2`` (the min/max solution is not unique below
-  the maximum), a quadratic programme solved by HiGHS's active-set QP solver
-  (:mod:`.min_max`, :mod:`.highs`).
+  programme, solved by HiGHS's simplex from the last frame's basis; then,
+  with those controls and that largest activation, the activations of least
+  ``sum a^2`` (the min/max solution is not unique below the maximum), a
+  quadratic programme on DAQP (:mod:`.min_max`, :mod:`.highs`).
 
 The problem falls apart into independent blocks (:mod:`.blocks`: connected
 components of the structure of [R^T, G]: gait2392 has the pelvis with its

@@ -90,6 +90,7 @@ class Block:
         self.rows, self.columns, self.muscles = rows, columns, muscles
         self.equations, self.variables = len(rows), len(columns)
         self._programme: Programme | None = None
+        self._least: Programme | None = None
         self._highs: highspy.Highs | None = None
 
     def programme(self) -> Programme:
@@ -97,6 +98,12 @@ class Block:
         if self._programme is None:
             self._programme = Programme(self.equations, self.variables)
         return self._programme
+
+    def least_activations(self) -> Programme:
+        """The programme of the activations alone (min/max's second stage), made on first use."""
+        if self._least is None:
+            self._least = Programme(self.equations, self.muscles)
+        return self._least
 
     def highs(self) -> highspy.Highs:
         """The block's HiGHS instance, made on first use."""
@@ -131,7 +138,14 @@ class Block:
             if unique is not None:
                 return unique, np.zeros(self.equations), SolverStatus.SOLVED, 0
         if isinstance(criterion, MinMax) and self.muscles and toward is None:
-            return min_max(self.highs(), coefficients, target, bounds, muscles=self.muscles)
+            return min_max(
+                self.highs(),
+                self.least_activations(),
+                coefficients,
+                target,
+                bounds,
+                muscles=self.muscles,
+            )
         programme = self.programme()
         if toward is not None or isinstance(criterion, MinMax) or criterion.p == 2:  # noqa: PLR2004
             z, status, iterations = programme.least_squares(

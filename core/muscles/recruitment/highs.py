@@ -1,4 +1,4 @@
-"""HiGHS: the min/max criterion's programmes, and a second solver for the tests and bench."""
+"""HiGHS: the min/max criterion's linear programme, and a second solver for tests and bench."""
 
 from __future__ import annotations
 
@@ -41,8 +41,12 @@ def highs_qp(
     target: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
+    warm: bool = False,
 ) -> tuple[FloatArray, SolverStatus]:
     """Minimise x.H.x / 2 + linear.x subject to matrix x = target, lower <= x <= upper, H diagonal.
+
+    ``warm``: start from the basis of the last programme the instance solved,
+    when it had the same shape (a stream's next frame: a few simplex pivots).
 
     HiGHS's active-set QP solver: exact on the min/max's second stage (many
     activations on their common upper bound, a feasible set that is nearly a
@@ -68,7 +72,12 @@ def highs_qp(
         quadratic.start_ = np.searchsorted(curved, np.arange(columns + 1))
         quadratic.index_ = curved
         quadratic.value_ = hessian[curved]
+    # a programme of the shape of the last one (the next frame's) starts from its basis
+    basis = highs.getBasis() if warm else None
+    shape = (highs.getNumCol(), highs.getNumRow())
     highs.passModel(model)
+    if basis is not None and basis.valid and shape == (columns, rows):
+        highs.setBasis(basis)
     highs.run()
     if highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         return np.full(columns, np.nan), SolverStatus.FAILED

@@ -6,6 +6,7 @@ import numpy as np
 
 from kinestream.core.muscles.recruitment.highs import new_highs
 from kinestream.core.muscles.recruitment.min_max import MIN_MAX_SLACK, min_max
+from kinestream.core.muscles.recruitment.programme import Programme
 from kinestream.core.muscles.recruitment.solution import SolverStatus
 
 # a1 + a2 + c = target; a3 acts on nothing: the least maximum leaves it anywhere
@@ -16,7 +17,9 @@ BOUNDS = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0], [-1.0, 1.0]])
 
 def test_min_max_least_largest_activation_then_least_squares() -> None:
     # cost t + |c| with a1 = a2 = t = (1 - c) / 2: least at c = 0, t = 0.5
-    x, overflow, status, _ = min_max(new_highs(), COEFFICIENTS, np.array([1.0]), BOUNDS, muscles=3)
+    x, overflow, status, _ = min_max(
+        new_highs(), Programme(1, 3), COEFFICIENTS, np.array([1.0]), BOUNDS, muscles=3
+    )
     assert status == SolverStatus.SOLVED
     np.testing.assert_allclose(x, [0.5, 0.5, 0.0, 0.0], atol=MIN_MAX_SLACK)
     np.testing.assert_allclose(overflow, [0.0], atol=1e-9)
@@ -24,7 +27,9 @@ def test_min_max_least_largest_activation_then_least_squares() -> None:
 
 def test_min_max_beyond_capacity_overflows() -> None:
     # at most 1 + 1 + 1 = 3 of a target 4: everything at its upper bound, 1 overflows
-    x, overflow, status, _ = min_max(new_highs(), COEFFICIENTS, np.array([4.0]), BOUNDS, muscles=3)
+    x, overflow, status, _ = min_max(
+        new_highs(), Programme(1, 3), COEFFICIENTS, np.array([4.0]), BOUNDS, muscles=3
+    )
     assert status == SolverStatus.SOLVED
     np.testing.assert_allclose(x, [1.0, 1.0, 0.0, 1.0], atol=1e-6)
     np.testing.assert_allclose(overflow, [1.0], atol=1e-9)
