@@ -62,7 +62,8 @@ def test_replay_c3d_longer_file_in_split_bag(tmp_path: Path, data: Path) -> None
         '--record',
         str(bag),
         '--max-bag-size',
-        '1000000',
+        '300000',  # its 1.3 MB: the limit crossed by chunks written during the run, whenever
+        # the recorder's flushes come (at 1 MB it was crossed by the last flush alone, or not)
     )
     assert result.returncode == 0, result.stderr
     assert len(bag_info(bag).files) > 1
