@@ -409,11 +409,9 @@ def _finished(node: StreamingNode) -> bool:
 
 
 def _drain(node: StreamingNode) -> int:
-    if (
-        node.exit_on_finish
-        and node.context.ok()
-        and not node.streamer.acknowledged(EXIT_ACK_TIMEOUT)
-    ):
+    # a stream that finished waits for its subscribers' acknowledgements; one stopped by a
+    # signal does not (its subscribers are stopping too)
+    if _finished(node) and node.context.ok() and not node.streamer.acknowledged(EXIT_ACK_TIMEOUT):
         node.get_logger().warning('exiting before every subscriber acknowledged every message')
     return 0
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from kinestream.core.muscles.recruitment.highs import highs_qp
 from kinestream.core.muscles.recruitment.programme import PENALTY
-from kinestream.core.muscles.recruitment.solution import SolverStatus
+from kinestream.core.muscles.recruitment.solution import OVERFLOW_TOLERANCE, SolverStatus
 
 if TYPE_CHECKING:
     import highspy
@@ -106,5 +106,5 @@ def min_max(
     # the held overflow leaves the equations feasible; a second stage that fails or
     # overflows anyway keeps the LP's vertex, a min/max solution too, without the tie-break
     spill = programme.overflow_of(z) if status == SolverStatus.SOLVED else np.full(e, np.inf)
-    activations = z[:m] if np.abs(spill).max(initial=0.0) <= MIN_MAX_SLACK else x[:m]
+    activations = z[:m] if np.abs(spill).max(initial=0.0) <= OVERFLOW_TOLERANCE else x[:m]
     return np.concatenate([activations, controls]), overflow, SolverStatus.SOLVED, iterations

@@ -33,6 +33,8 @@ PRIMAL_TOLERANCE = 1e-9
 #: Curvature given the overflow variables, so DAQP's hessian is definite and its
 #: solution exact, without proximal iterations: it moves an overflowing equation's
 #: multiplier (the PENALTY) by 1e-6 s, s the overflow, N m: a relative 1e-10 per N m.
+#: The overflow itself comes out to about eps PENALTY / OVERFLOW_CURVATURE (2e-6 N m),
+#: far below what flags a frame (OVERFLOW_TOLERANCE); it is clipped at zero.
 OVERFLOW_CURVATURE = 1e-6
 UNBOUNDED = 1e30  # DAQP's infinity
 # DAQP's constraint senses: an equality; a bound active at its upper, at its lower side
@@ -134,6 +136,8 @@ class Programme:
                 warm[: self.size][duals > 0] = ACTIVE_UPPER
                 warm[: self.size][duals < 0] = ACTIVE_LOWER
                 self._sense = warm
-                return np.asarray(z, dtype=np.float64), SolverStatus.SOLVED, total
+                z = np.asarray(z, dtype=np.float64)
+                z[self._overflow] = np.maximum(z[self._overflow], 0.0)  # s+, s- >= 0 to rounding
+                return z, SolverStatus.SOLVED, total
         self._sense = self._cold()
         return np.full(self.size, np.nan), SolverStatus.FAILED, total

@@ -33,3 +33,28 @@ def test_min_max_beyond_capacity_overflows() -> None:
     assert status == SolverStatus.SOLVED
     np.testing.assert_allclose(x, [1.0, 1.0, 0.0, 1.0], atol=1e-6)
     np.testing.assert_allclose(overflow, [1.0], atol=1e-9)
+
+
+def test_min_max_tie_break_does_not_depend_on_the_frames_before() -> None:
+    # frame after frame on one block's solvers (warm) and each frame on new ones (cold); the
+    # LP is degenerate (several optimal vertices trade a control for an activation below the
+    # maximum), so the warm basis may pick another: equal to 1e-4, not to rounding
+    rng = np.random.default_rng(3)
+    equations, muscles = 3, 10
+    coefficients = np.hstack([rng.normal(size=(equations, muscles)), np.eye(equations)[:, :1]])
+    bounds = np.vstack([np.tile([0.0, 1.0], (muscles, 1)), [[-1.0, 1.0]]])
+    highs, programme = new_highs(), Programme(equations, muscles)
+    for frame in range(200):
+        target = 4.0 * np.sin(0.3 * frame + np.arange(equations)) * rng.random()
+        warm = min_max(highs, programme, coefficients, target, bounds, muscles=muscles)
+        cold = min_max(
+            new_highs(),
+            Programme(equations, muscles),
+            coefficients,
+            target,
+            bounds,
+            muscles=muscles,
+        )
+        assert warm[2] == cold[2] == SolverStatus.SOLVED
+        np.testing.assert_allclose(warm[0], cold[0], atol=1e-4)
+        np.testing.assert_allclose(warm[1], cold[1], atol=1e-4)
