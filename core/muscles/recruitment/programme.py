@@ -58,14 +58,13 @@ class Programme:
         self._linear = np.concatenate([np.zeros(variables), np.full(2 * equations, PENALTY)])
         self.quadratic.flags.writeable = False
         self._linear.flags.writeable = False
-        self._slack = np.eye(equations)
+        self._slacks = np.hstack([np.eye(equations), -np.eye(equations)])  # s+, s- columns
         self._overflow = np.arange(variables, self.size)
-        self._sense = self._cold()  # of the last solution: its active bounds
-
-    def _cold(self) -> npt.NDArray[np.int32]:
-        sense = np.zeros(self.size + self.equations, dtype=np.int32)
-        sense[self.size :] = EQUALITY
-        return sense
+        # DAQP's senses with no bound active (the equations held); of the last solution
+        self._none = np.zeros(self.size + equations, dtype=np.int32)
+        self._none[self.size :] = EQUALITY
+        self._none.flags.writeable = False
+        self._sense = self._none
 
     def linear(self) -> FloatArray:
         """The linear cost: the exact penalty on the overflow (read-only)."""
@@ -115,11 +114,11 @@ class Programme:
         """
         upper = np.concatenate([bounds[:, 1], np.full(2 * self.equations, UNBOUNDED), target])
         lower = np.concatenate([bounds[:, 0], np.zeros(2 * self.equations), target])
-        matrix = np.hstack([coefficients, self._slack, -self._slack])
+        matrix = np.hstack([coefficients, self._slacks])
         curvature = np.diag(hessian)
         curvature[self._overflow, self._overflow] += OVERFLOW_CURVATURE
         total = 0
-        for sense in (self._sense, self._cold()):
+        for sense in (self._sense, self._none):
             z, _, flag, info = daqp.solve(
                 curvature,
                 np.array(linear, dtype=np.float64),
@@ -132,12 +131,12 @@ class Programme:
             total += int(info['iterations'])
             if flag == SOLVED:
                 duals = np.asarray(info['lam'])[: self.size]
-                warm = self._cold()
+                warm = self._none.copy()
                 warm[: self.size][duals > 0] = ACTIVE_UPPER
                 warm[: self.size][duals < 0] = ACTIVE_LOWER
                 self._sense = warm
                 z = np.asarray(z, dtype=np.float64)
                 z[self._overflow] = np.maximum(z[self._overflow], 0.0)  # s+, s- >= 0 to rounding
                 return z, SolverStatus.SOLVED, total
-        self._sense = self._cold()
+        self._sense = self._none
         return np.full(self.size, np.nan), SolverStatus.FAILED, total
