@@ -4,7 +4,8 @@ Prints, in one run: our whole tool (read, pad, filter, differentiate, RNEA) per
 frame over the 73 frames of OpenSim's ID output, the RNEA alone per frame, and
 OpenSim 4.6's InverseDynamicsTool on the same frames, run from the optional
 bench venv (.venv-opensim, made by `make bench`; skipped when absent). Then the
-largest difference per coordinate to OpenSim's outputs. Target: >= 100 x faster per frame.
+largest difference per coordinate to OpenSim's outputs. Targets: the tool >= 100 x
+OpenSim's per frame; the ID as the node calls it, a frame at a time, <= 30 us.
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from kinestream.core.capture.opensim_files import read_table, read_trc
-from kinestream.core.gait.dynamics import inverse_dynamics
+from kinestream.core.gait.dynamics import BodyLoad, inverse_dynamics
 from kinestream.core.gait.id_tool import run_inverse_dynamics, smoothed_trajectory
 from kinestream.core.gait.kinematics import InverseKinematics
 from kinestream.core.model.external_loads import body_loads, read_external_loads
-from kinestream.core.model.multibody import build_multibody
+from kinestream.core.model.multibody import Multibody, build_multibody
 from kinestream.core.model.osim import read_osim
 
 ROOT = Path(__file__).parents[1]
@@ -33,6 +34,7 @@ OPENSIM_PYTHON = Path(
     os.environ.get('KINESTREAM_OPENSIM_PYTHON', ROOT / '.venv-opensim' / 'bin' / 'python')
 )
 REPEAT = 50
+NODE_TARGET = 30e-6  # s per frame, the ID node's budget
 
 
 def best_of(function, repeat: int = REPEAT) -> float:  # noqa: ANN001
@@ -64,6 +66,27 @@ def opensim_run(script: str, folder: Path = FOLDER, *extra: Path) -> dict[str, o
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
+def node_section(
+    multibody: Multibody, q: np.ndarray, u: np.ndarray, udot: np.ndarray, applied: list[BodyLoad]
+) -> None:
+    """Inverse dynamics as the ID node calls it, a frame at a time with its data kept."""
+    data = multibody.model.createData()
+    per_frame = [
+        [BodyLoad(b.body, b.force[[i]], b.point[[i]], b.torque[[i]]) for b in applied]
+        for i in range(len(q))
+    ]
+
+    def node() -> None:
+        for i, loads in enumerate(per_frame):
+            inverse_dynamics(multibody, q[[i]], u[[i]], udot[[i]], loads, data=data)
+
+    seconds = best_of(node) / len(q)
+    print(
+        f'kinestream ID frame by frame, as the node:       {seconds * 1e6:8.1f} us/frame '
+        f'(target <= {NODE_TARGET * 1e6:g} us: {"met" if seconds <= NODE_TARGET else "NOT met"})'
+    )
+
+
 def main() -> int:
     multibody = build_multibody(read_osim(FOLDER / 'OutputReference' / 'subject01_simbody.osim'))
     loads = read_external_loads(FOLDER / 'subject01_walk1_grf.xml')
@@ -78,12 +101,9 @@ def main() -> int:
     tool_s = best_of(tool)
     trajectory = smoothed_trajectory(multibody, read_table(FOLDER / 'subject01_walk1_ik.mot'))
     keep = (trajectory.times >= 0.4 - 1e-9) & (trajectory.times <= 1.6 + 1e-9)
-    applied = body_loads(loads, multibody, trajectory.q[keep], trajectory.times[keep])
-    rnea_s = best_of(
-        lambda: inverse_dynamics(
-            multibody, trajectory.q[keep], trajectory.u[keep], trajectory.udot[keep], applied
-        )
-    )
+    q, u, udot = trajectory.q[keep], trajectory.u[keep], trajectory.udot[keep]
+    applied = body_loads(loads, multibody, q, trajectory.times[keep])
+    rnea_s = best_of(lambda: inverse_dynamics(multibody, q, u, udot, applied))
     print(
         f'subject01 walk1, {frames} frames, {multibody.nq} coordinates '
         f'({multibody.model.nv} Pinocchio dofs)'
@@ -94,6 +114,7 @@ def main() -> int:
     print(
         f'kinestream RNEA with GRF alone:                   {rnea_s / frames * 1e6:8.1f} us/frame'
     )
+    node_section(multibody, q, u, udot, applied)
     opensim = opensim_run('opensim_id.py')
     if opensim is None:
         print(

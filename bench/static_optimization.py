@@ -45,7 +45,7 @@ from kinestream.core.muscles.recruitment.active_set import pivot
 from kinestream.core.muscles.recruitment.criteria import MinMax, PolynomialCriterion
 from kinestream.core.muscles.recruitment.highs import highs_qp, new_highs
 from kinestream.core.muscles.recruitment.optimization import StaticOptimization
-from kinestream.core.muscles.recruitment.programme import PENALTY, Programme
+from kinestream.core.muscles.recruitment.programme import Programme
 from kinestream.core.muscles.recruitment.solution import SolverStatus
 from kinestream.core.muscles.so_tool import load_static_optimization, run_static_optimization
 
@@ -129,22 +129,35 @@ def daqp_solver() -> Solver:
     return solve
 
 
+def with_overflow(p: Problem) -> tuple[np.ndarray, ...]:
+    """The problem as our programme poses it, z = [x, s+, s-]: hessian diagonal, linear cost,
+    equations' matrix, and the bounds of z (the overflow's upper ones infinite)."""
+    rows, columns = p.coefficients.shape
+    programme = Programme(rows, columns)
+    return (
+        np.array(programme.quadratic),
+        np.array(programme.linear()),
+        np.hstack([p.coefficients, np.eye(rows), -np.eye(rows)]),
+        np.concatenate([p.bounds[:, 0], np.zeros(2 * rows)]),
+        np.concatenate([p.bounds[:, 1], np.full(2 * rows, np.inf)]),
+    )
+
+
 def highs_solver() -> Solver:
     highs = new_highs()
 
     def solve(p: Problem) -> np.ndarray | None:
-        rows, columns = p.coefficients.shape
-        eye = np.eye(rows)
+        hessian, linear, matrix, lower, upper = with_overflow(p)
         z, status = highs_qp(
             highs,
-            hessian=np.concatenate([np.full(columns, 2.0), np.zeros(2 * rows)]),
-            linear=np.concatenate([np.zeros(columns), np.full(2 * rows, PENALTY)]),
-            matrix=np.hstack([p.coefficients, eye, -eye]),
+            hessian=hessian,
+            linear=linear,
+            matrix=matrix,
             target=p.target,
-            lower=np.concatenate([p.bounds[:, 0], np.zeros(2 * rows)]),
-            upper=np.concatenate([p.bounds[:, 1], np.full(2 * rows, np.inf)]),
+            lower=lower,
+            upper=upper,
         )
-        return z[:columns] if status == SolverStatus.SOLVED else None
+        return z[: p.coefficients.shape[1]] if status == SolverStatus.SOLVED else None
 
     return solve
 
@@ -153,28 +166,23 @@ def proxsuite_solver() -> Solver:
     solvers: dict[int, object] = {}
 
     def solve(p: Problem) -> np.ndarray | None:
-        rows, columns = p.coefficients.shape
-        size = columns + 2 * rows
-        hessian = np.diag(np.concatenate([np.full(columns, 2.0), np.zeros(2 * rows)]))
-        linear = np.concatenate([np.zeros(columns), np.full(2 * rows, PENALTY)])
-        matrix = np.hstack([p.coefficients, np.eye(rows), -np.eye(rows)])
-        lower = np.concatenate([p.bounds[:, 0], np.zeros(2 * rows)])
-        upper = np.concatenate([p.bounds[:, 1], np.full(2 * rows, 1e20)])
+        hessian, linear, matrix, lower, upper = with_overflow(p)
+        upper = np.minimum(upper, 1e20)  # proxsuite's infinity
         qp = solvers.get(p.block)
         if qp is None:
-            qp = proxsuite.proxqp.dense.QP(size, rows, 0, True)
+            qp = proxsuite.proxqp.dense.QP(len(linear), len(p.target), 0, True)
             qp.settings.eps_abs = 1e-9
             qp.settings.verbose = False
             qp.settings.initial_guess = (
                 proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             )
-            qp.init(hessian, linear, matrix, p.target, None, None, None, lower, upper)
+            qp.init(np.diag(hessian), linear, matrix, p.target, None, None, None, lower, upper)
             solvers[p.block] = qp
         else:
-            qp.update(hessian, linear, matrix, p.target, None, None, None, lower, upper)
+            qp.update(np.diag(hessian), linear, matrix, p.target, None, None, None, lower, upper)
         qp.solve()
         solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        return np.array(qp.results.x[:columns]) if solved else None
+        return np.array(qp.results.x[: p.coefficients.shape[1]]) if solved else None
 
     return solve
 
