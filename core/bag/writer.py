@@ -16,10 +16,12 @@ last file's last one is the recording's metadata.yaml.
 Split files never go back in log time: messages may come out of log-time
 order (from topics that lag each other), so a file that is full stays open
 for those older than the first log time its successor takes (one past its
-latest), until every topic it holds has reached that time or the next file
-is full in turn; the successor is opened by the first message it takes. A
-message older still, its own file finished (a topic whose times went back,
-as a looping replay's), is logged at the earliest time still open, its own
+latest), until every topic of the bag has reached that time; the successor is
+opened by the first message it takes. At most :data:`MAX_OPEN_FILES` files
+are open: a topic may lag the others by that many files less one (the
+oldest is finished when one more is due). A message older still, its own
+file finished (a topic whose times went back, as a looping replay's, or
+lagged beyond that), is logged at the earliest time still open, its own
 time kept as its publish time.
 """
 
@@ -48,6 +50,8 @@ LIBRARY = f'kinestream {version("kinestream")}, mcap {version("mcap")}'
 #: The MCAP Metadata record that rosbag2_storage_mcap writes, and its key.
 ROSBAG2_METADATA = 'rosbag2'
 SERIALIZED_METADATA = 'serialized_metadata'
+#: Files open at once: full ones kept for the messages of topics that lag.
+MAX_OPEN_FILES = 8
 
 
 class _FlushedFile:
@@ -164,7 +168,7 @@ class BagWriter:
         self._max_duration = max_file_duration
         self._topics: dict[str, TopicInfo] = {}
         self._files: list[FileStats] = []
-        self._open: list[_OpenFile] = []  # the current file last, its predecessor before it
+        self._open: list[_OpenFile] = []  # oldest first, the current file last
         self._floor = 0  # log times below this go to a finished file
         self._closed = False
 
@@ -247,13 +251,15 @@ class BagWriter:
         return last
 
     def _passed(self, file: _OpenFile, topic: str) -> None:
-        """``file`` took ``topic`` past its predecessor's end: finish that one once all have."""
-        index = self._open.index(file)
-        if index:
-            previous = self._open[index - 1]
+        """``file`` took ``topic`` past the end of every file before it: finish those all have.
+
+        Every topic of the bag, not only those a file holds: one that lags may
+        not have reached the file at all yet.
+        """
+        for previous in self._open[: self._open.index(file)]:
             previous.passed.add(topic)
-            if previous.passed >= previous.stats.topic_counts.keys():
-                self._finish(previous)
+        while len(self._open) > 1 and self._open[0].passed >= self._topics.keys():
+            self._finish(self._open[0])
 
     def _finish(self, file: _OpenFile) -> None:
         assert file.before is not None  # only a file with a successor is finished early
@@ -262,7 +268,7 @@ class BagWriter:
         self._floor = file.before
 
     def _start_file(self) -> None:
-        if len(self._open) > 1:  # at most two open: the oldest is finished first
+        while len(self._open) >= MAX_OPEN_FILES:  # the oldest is finished first
             self._finish(self._open[0])
         if not self._files:
             try:

@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore
 from kinestream.core.bag.reader import bag_info, read_messages
 from kinestream.core.bag.recover import recover
 from kinestream.core.bag.topics import TopicInfo
-from kinestream.core.bag.writer import BagWriter
+from kinestream.core.bag.writer import MAX_OPEN_FILES, BagWriter
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.capture.messages import ANALOG_FRAME, MARKER_FRAME, analog_frame, marker_frame
 from kinestream.core.capture.timeline import to_ns
@@ -144,7 +144,7 @@ import os, signal, sys
 from pathlib import Path
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.bag.topics import TopicInfo
-from kinestream.core.bag.writer import BagWriter
+from kinestream.core.bag.writer import MAX_OPEN_FILES, BagWriter
 from kinestream.core.capture.messages import MARKER_FRAME, marker_frame
 capture = read_c3d(sys.argv[1])
 writer = BagWriter(Path(sys.argv[2]), chunk_size=16_000)
@@ -223,18 +223,21 @@ def test_bag_writer_without_messages_leaves_nothing(tmp_path: Path, capture) -> 
     assert bag_info(bag).message_counts['/mocap/markers'] == capture.n_frames
 
 
+def file_messages(file: Path) -> list:
+    """The Message records of an MCAP file, read by mcap itself, in log-time order."""
+    with file.open('rb') as stream:
+        return [m for _, _, m in make_reader(stream).iter_messages(log_time_order=True)]
+
+
 def file_log_times(file: Path) -> list[int]:
     """Log times of an MCAP file's messages, read by mcap itself."""
-    with file.open('rb') as stream:
-        return [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
+    return [m.log_time for m in file_messages(file)]
 
 
-def test_bag_split_log_times_never_go_back_across_files(tmp_path: Path, capture) -> None:
-    # the analogs come 40 frames behind the markers, as a topic that lags another
-    bag = tmp_path / 'bag'
-    lag = 40
+def record_lagging(path: Path, capture, lag: int, **options) -> None:
+    """Markers and analogs, the analogs ``lag`` frames behind, as a topic that lags another."""
     stamps = [to_ns(t) for t in capture.frame_times]
-    with BagWriter(bag, max_file_size=100_000, chunk_size=20_000) as writer:
+    with BagWriter(path, **options) as writer:
         writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
         writer.add_topic(TopicInfo('/mocap/analogs', ANALOG_FRAME, (QOS,)))
         for i in range(capture.n_frames + lag):
@@ -243,15 +246,62 @@ def test_bag_split_log_times_never_go_back_across_files(tmp_path: Path, capture)
             if i >= lag:
                 frame = analog_frame(capture, i - lag, 'lab')
                 writer.write('/mocap/analogs', frame, log_time=stamps[i - lag])
-    files = bag_info(bag).files
-    assert len(files) > 2
-    spans = [(min(t), max(t)) for t in map(file_log_times, files)]
+
+
+def read_stamped(bag: Path) -> list[tuple[int, int, int]]:
+    """(log time, publish time, header stamp) of every message, ns, decoded by mcap-ros2."""
+    stamped = []
+    for file in bag_info(bag).files:
+        for decoded, message in zip(ros2_messages(file), file_messages(file), strict=True):
+            stamp = decoded.ros_msg.header.stamp
+            stamped.append(
+                (message.log_time, message.publish_time, stamp.sec * 10**9 + stamp.nanosec)
+            )
+    return stamped
+
+
+def file_spans(bag: Path) -> list[tuple[int, int]]:
+    return [(min(t), max(t)) for t in map(file_log_times, bag_info(bag).files)]
+
+
+@pytest.mark.parametrize(
+    ('lag', 'options'),
+    [
+        (40, {'max_file_size': 100_000, 'chunk_size': 20_000}),
+        # a lag of three files: the full ones stay open until the analogs pass them
+        (150, {'max_file_duration': 250_000_000}),
+    ],
+)
+def test_bag_split_log_times_never_go_back_across_files(
+    tmp_path: Path, capture, lag: int, options: dict[str, int]
+) -> None:
+    bag = tmp_path / 'bag'
+    record_lagging(bag, capture, lag, **options)
+    spans = file_spans(bag)
+    assert len(spans) > 2
     for (_, end), (start, _) in itertools.pairwise(spans):
         assert end < start
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
-        for connection, timestamp, raw in reader.messages():
-            message = reader.deserialize(raw, connection.msgtype)
-            assert message.header.stamp.sec * 10**9 + message.header.stamp.nanosec == timestamp
+    for log_time, publish_time, stamp in read_stamped(bag):
+        assert log_time == publish_time == stamp
+
+
+def test_bag_split_topic_lagging_beyond_the_open_files_goes_forward(
+    tmp_path: Path, capture
+) -> None:
+    # the analogs MAX_OPEN_FILES + 2 files behind: the oldest files are finished without them
+    bag = tmp_path / 'bag'
+    rate = round(1 / (capture.frame_times[1] - capture.frame_times[0]))
+    lag = (MAX_OPEN_FILES + 2) * rate // 10
+    record_lagging(bag, capture, lag, max_file_duration=100_000_000)
+    spans = file_spans(bag)
+    for (_, end), (start, _) in itertools.pairwise(spans):
+        assert end < start
+    stamped = read_stamped(bag)
+    assert all(publish_time == stamp for _, publish_time, stamp in stamped)
+    moved = [(log_time, stamp) for log_time, _, stamp in stamped if log_time != stamp]
+    assert moved
+    assert all(log_time > stamp for log_time, stamp in moved)
+    assert len(moved) < len(stamped) // 4
 
 
 def test_bag_split_message_older_than_a_finished_file_keeps_its_time_as_publish_time(
