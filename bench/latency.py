@@ -15,8 +15,11 @@ torques -> forces, and markers -> forces) as median, p99 and max, ms; frames
 dropped (outputs missing of each complete pass); whether the latency grows
 (median of the first and of the last fifth of the run); the muscle node's
 own solve time; and what the machine had to spare (idle share of its cores
-over the run, and each node process's CPU). Target at 200 Hz on two cores:
-no frame dropped, p99 beyond the lag <= 10 ms, not growing.
+over the run, and each node process's CPU). Each graph runs twice: as node
+processes, and all in one process (``--one-process``: one executor, the
+messages never leave the process, the computations share one core). Target
+at 200 Hz on two cores: no frame dropped, p99 beyond the lag <= 10 ms, not
+growing.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +70,7 @@ class Trial:
     arguments: tuple[str, ...]
 
 
-TRIALS = (
+NODE_PROCESSES = (
     Trial(
         'CusToM side step (200 Hz)',
         200.0,
@@ -86,6 +89,14 @@ TRIALS = (
             *('--grf', str(WALK / 'subject01_walk1_grf.mot')),
             *('--loads', str(WALK / 'subject01_walk1_grf.xml')),
         ),
+    ),
+)
+#: each graph as node processes, then all of it in one process (--one-process)
+TRIALS = (
+    *NODE_PROCESSES,
+    *(
+        replace(t, name=f'{t.name}, one process', arguments=(*t.arguments, '--one-process'))
+        for t in NODE_PROCESSES
     ),
 )
 

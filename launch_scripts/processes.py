@@ -15,9 +15,12 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Self
+
+import yaml
 
 from kinestream.core.bag.summary import bag_summary
 from kinestream.core.graph import DASHBOARD, FOXGLOVE_BRIDGE, RECORDER
@@ -25,12 +28,13 @@ from kinestream.nodes.network import DISCOVERY_RANGES, network_environment
 
 if TYPE_CHECKING:
     from argparse import ArgumentParser, Namespace
-    from collections.abc import Mapping
+    from collections.abc import Mapping, Sequence
     from types import TracebackType
 
-    from kinestream.core.graph import Graph
+    from kinestream.core.graph import Graph, GraphNode
 
 STOP_TIMEOUT = 10.0  # s
+GRAPH = 'graph'  # the process of a graph run in one process (--one-process)
 PR_SET_PDEATHSIG = 1  # prctl option, <linux/prctl.h>
 
 
@@ -69,12 +73,26 @@ def graph_environment(discovery_range: str | None = None) -> dict[str, str]:
     return env
 
 
+def group_command(parameters_file: Path, nodes: Sequence[GraphNode]) -> list[str]:
+    """The command line of ``nodes`` in one process, their parameters in ``parameters_file``."""
+    return [
+        sys.executable,
+        '-m',
+        'kinestream.nodes.group',
+        *(node.process for node in nodes),
+        '--ros-args',
+        '--params-file',
+        str(parameters_file),
+    ]
+
+
 class NodeProcesses:
     """The node processes of a graph; a context manager that stops them all on exit."""
 
     def __init__(self, *, discovery_range: str | None = None) -> None:
         self._env = graph_environment(discovery_range)
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self._files = tempfile.TemporaryDirectory(prefix='kinestream-')
 
     def start(self, process: str, parameters: Mapping[str, object]) -> subprocess.Popen[bytes]:
         """Start node module ``kinestream.nodes.<process>``, known by that name here.
@@ -82,12 +100,29 @@ class NodeProcesses:
         On Linux the node gets SIGTERM if this process dies, even by SIGKILL:
         no node outlives the launch script.
         """
+        return self._start(process, node_command(process, parameters))
+
+    def start_group(
+        self, name: str, nodes: Sequence[tuple[GraphNode, Mapping[str, object]]]
+    ) -> subprocess.Popen[bytes]:
+        """Start ``nodes`` (each with its parameters) in one process, known by ``name`` here.
+
+        The parameters go to a ROS parameters file, one section per node name
+        (:mod:`kinestream.nodes.group`), kept until the processes are stopped.
+        """
+        parameters = {node.name: {'ros__parameters': dict(values)} for node, values in nodes}
+        path = Path(self._files.name) / f'{name}.yaml'
+        with path.open('x') as file:
+            yaml.safe_dump(parameters, file, sort_keys=False)
+        return self._start(name, group_command(path, [node for node, _ in nodes]))
+
+    def _start(self, name: str, command: list[str]) -> subprocess.Popen[bytes]:
         child = subprocess.Popen(
-            node_command(process, parameters),
+            command,
             env=self._env,
             preexec_fn=_die_with_parent,  # noqa: PLW1509 - it only calls prctl
         )
-        self.processes[process] = child
+        self.processes[name] = child
         return child
 
     def wait_any(self, names: list[str] | None = None, *, poll: float = 0.05) -> tuple[str, int]:
@@ -150,6 +185,7 @@ class NodeProcesses:
     ) -> None:
         with contextlib.suppress(KeyboardInterrupt):
             self.stop_all()
+        self._files.cleanup()
 
 
 def node_processes(parent: int) -> dict[int, str]:
@@ -203,6 +239,11 @@ def add_stream_arguments(parser: ArgumentParser, *, rate_help: str) -> None:
         parser, '--dashboard', 8080, 'live plots in any browser on http://127.0.0.1:PORT/ (8080)'
     )
     parser.add_argument(
+        '--one-process',
+        action='store_true',
+        help="the graph's nodes and recorder in one process, one executor (the servers apart)",
+    )
+    parser.add_argument(
         '--discovery-range',
         choices=DISCOVERY_RANGES,
         default=None,
@@ -233,8 +274,35 @@ def run_stream_graph(
     without a recording, when the streamer finishes. ``parameters``: the
     streamer's; ``nodes``: those of the graph's other nodes (process: parameters).
     Each node waits, before it publishes, for the nodes of the graph that take
-    its topics, by name (:meth:`Graph.wait_nodes`). Returns the exit code (130
-    on Ctrl-C) and prints the bag summary when asked.
+    its topics, by name (:meth:`Graph.wait_nodes`). With ``args.one_process``
+    the recorder, the nodes and the streamer share one process and one
+    executor (:mod:`kinestream.nodes.group`); the dashboard and the Foxglove
+    bridge keep their own. Returns the exit code (130 on Ctrl-C) and prints
+    the bag summary when asked.
+
+    Raises:
+        ValueError: ``nodes`` names a process the graph does not have.
+
+    """
+    members = graph_members(args, graph=graph, parameters=parameters, nodes=nodes)
+    with NodeProcesses(discovery_range=args.discovery_range) as processes:
+        try:
+            code = processes.finish(main=_start_graph(processes, args, members))
+        except KeyboardInterrupt:
+            return 130
+    if code == 0 and args.record and args.summary:
+        print(bag_summary(args.record))
+    return code
+
+
+def graph_members(
+    args: Namespace,
+    *,
+    graph: Graph,
+    parameters: Mapping[str, object],
+    nodes: Mapping[str, Mapping[str, object]] | None = None,
+) -> list[tuple[GraphNode, Mapping[str, object]]]:
+    """The nodes of ``graph`` with their parameters: the recorder first, the streamer last.
 
     Raises:
         ValueError: ``nodes`` names a process the graph does not have.
@@ -251,44 +319,50 @@ def run_stream_graph(
         entries = recorded.wait_nodes(process)
         return {'wait_nodes': entries} if entries else {}
 
-    module = graph.streamer.process
+    members: list[tuple[GraphNode, Mapping[str, object]]] = []
+    if args.record:
+        derived = graph.finish_derived()
+        recorder = {
+            'output': args.record,
+            'finish_on_status': graph.status.name,
+            'max_bag_size': args.max_bag_size,
+            'topics': [t.name for t in graph.recorded()],
+            **({'finish_derived': derived} if derived else {}),
+        }
+        members.append((RECORDER, recorder))
+    members += [
+        (node, {**given.get(node.process, {}), **waits(node.process)}) for node in graph.nodes
+    ]
     streamer = {
         **parameters,
-        **waits(module),
+        **waits(graph.streamer.process),
         'rate': args.rate,
         'loop': args.loop,
         'exit_on_finish': not args.record and not args.loop,
     }
-    derived = graph.finish_derived()
-    with NodeProcesses(discovery_range=args.discovery_range) as processes:
-        try:
-            if args.record:
-                processes.start(
-                    RECORDER.process,
-                    {
-                        'output': args.record,
-                        'finish_on_status': graph.status.name,
-                        'max_bag_size': args.max_bag_size,
-                        'topics': [t.name for t in graph.recorded()],
-                        **({'finish_derived': derived} if derived else {}),
-                    },
-                )
-            for node in graph.nodes:
-                processes.start(
-                    node.process,
-                    {**given.get(node.process, {}), **waits(node.process)},
-                )
-            if args.dashboard:
-                processes.start(DASHBOARD.process, {'port': args.dashboard})
-            if args.foxglove:
-                processes.start(
-                    FOXGLOVE_BRIDGE.process,
-                    {'host': args.foxglove_host, 'port': args.foxglove},
-                )
-            processes.start(module, streamer)
-            code = processes.finish(main=RECORDER.process if args.record else module)
-        except KeyboardInterrupt:
-            return 130
-    if code == 0 and args.record and args.summary:
-        print(bag_summary(args.record))
-    return code
+    members.append((graph.streamer, streamer))
+    return members
+
+
+def _start_graph(
+    processes: NodeProcesses,
+    args: Namespace,
+    members: list[tuple[GraphNode, Mapping[str, object]]],
+) -> str:
+    """Start the graph's processes, the streamer last; the one whose end is the graph's."""
+    if args.one_process:
+        processes.start_group(GRAPH, members)
+    else:
+        for node, values in members[:-1]:
+            processes.start(node.process, values)
+    if args.dashboard:
+        processes.start(DASHBOARD.process, {'port': args.dashboard})
+    if args.foxglove:
+        processes.start(
+            FOXGLOVE_BRIDGE.process, {'host': args.foxglove_host, 'port': args.foxglove}
+        )
+    if args.one_process:
+        return GRAPH
+    streamer, values = members[-1]
+    processes.start(streamer.process, values)
+    return RECORDER.process if args.record else streamer.process

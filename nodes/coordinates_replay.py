@@ -42,10 +42,11 @@ from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import read_osim
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.qos_profiles import stream_profile
+from kinestream.nodes.spin import run_nodes
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    run_stream_node,
+    stream_run,
 )
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics
 
@@ -141,9 +142,12 @@ class CoordinateReplay(StreamingNode):
         )
 
 
+RUN = stream_run(CoordinateReplay, COORDINATES_REPLAY.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the coordinate replay until shut down; 1 on a bad file or parameter."""
-    return run_stream_node(CoordinateReplay, COORDINATES_REPLAY.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

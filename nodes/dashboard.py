@@ -54,7 +54,7 @@ from kinestream.core.graph import (
     VIEWER,
 )
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import AnalogFrame, MuscleForces, RideSafety
 
 if TYPE_CHECKING:
@@ -333,9 +333,12 @@ class _Handler(BaseHTTPRequestHandler):
             self.node.unsubscribe(client)
 
 
+RUN = NodeRun(DashboardNode, DASHBOARD.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the dashboard until shut down; 1 when it cannot serve."""
-    return run_node(DashboardNode, DASHBOARD.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -27,7 +27,7 @@ from kinestream.core.muscles.emg import LiveEnvelope, emg_channels
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import AnalogFrame
 
 
@@ -94,9 +94,12 @@ class EmgEnvelopeNode(Node):
         )
 
 
+RUN = NodeRun(EmgEnvelopeNode, EMG_ENVELOPE.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the EMG envelope node until shut down."""
-    return run_node(EmgEnvelopeNode, EMG_ENVELOPE.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -31,7 +31,7 @@ from kinestream.core.graph import FOXGLOVE_BRIDGE
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos_profiles import recording_qos
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -115,9 +115,12 @@ class FoxgloveBridge(Node):
         super().destroy_node()
 
 
+RUN = NodeRun(FoxgloveBridge, FOXGLOVE_BRIDGE.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the bridge until shut down; 1 when it cannot serve."""
-    return run_node(FoxgloveBridge, FOXGLOVE_BRIDGE.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -66,7 +66,7 @@ from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header, joint_state, names_match
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import ForcePlate, ForcePlateFrame, JointKinematics
 
 if TYPE_CHECKING:
@@ -365,9 +365,12 @@ class InverseDynamicsNode(Node):
         )
 
 
+RUN = NodeRun(InverseDynamicsNode, INVERSE_DYNAMICS.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the inverse dynamics node until shut down; 1 on a bad model or parameter."""
-    return run_node(InverseDynamicsNode, INVERSE_DYNAMICS.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

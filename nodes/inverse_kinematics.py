@@ -46,7 +46,7 @@ from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import joint_kinematics, joint_state
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import JointKinematics, MarkerFrame
 
 
@@ -172,9 +172,12 @@ class InverseKinematicsNode(Node):
             )
 
 
+RUN = NodeRun(InverseKinematicsNode, INVERSE_KINEMATICS.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the inverse kinematics node until shut down; 1 on a bad model or parameter."""
-    return run_node(InverseKinematicsNode, INVERSE_KINEMATICS.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

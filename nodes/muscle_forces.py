@@ -52,7 +52,7 @@ from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import floats, header, names_match
 from kinestream.nodes.model_parameters import model_settings
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import JointKinematics, MuscleForces
 
 if TYPE_CHECKING:
@@ -208,9 +208,12 @@ class MuscleForcesNode(Node):
         )
 
 
+RUN = NodeRun(MuscleForcesNode, MUSCLE_FORCES.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the muscle-force node until shut down; 1 on a bad model or parameter."""
-    return run_node(MuscleForcesNode, MUSCLE_FORCES.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -31,10 +31,11 @@ from kinestream.core.graph import PLAYER, PLAYER_STATUS
 from kinestream.nodes.bag_qos import qos_from_dict
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos_profiles import stream_profile
+from kinestream.nodes.spin import run_nodes
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    run_stream_node,
+    stream_run,
 )
 
 if TYPE_CHECKING:
@@ -116,9 +117,12 @@ class BagPlayer(StreamingNode):
         yield self._outputs[message.topic], message.data
 
 
+RUN = stream_run(BagPlayer, PLAYER.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Play until shut down, or until the end with ``exit_on_finish``; 1 on a bad bag."""
-    return run_stream_node(BagPlayer, PLAYER.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

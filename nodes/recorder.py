@@ -45,7 +45,6 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -58,7 +57,7 @@ from kinestream.nodes.bag_qos import qos_to_dict
 from kinestream.nodes.discovery import DEFAULT_EXCLUDE, TopicDiscovery
 from kinestream.nodes.interfaces import message_class
 from kinestream.nodes.qos_profiles import qos_profile, recording_qos
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import ReplayStatus
 
 if TYPE_CHECKING:
@@ -287,16 +286,12 @@ def _close(node: Recorder) -> int:
     return 2 if node.incomplete else 0
 
 
+RUN = NodeRun(Recorder, RECORDER.name, done=lambda n: n.done.is_set(), finish=_close)
+
+
 def main(args: list[str] | None = None) -> int:
     """Record until shut down (SIGINT, SIGTERM) or until the replay reports it finished."""
-    return run_node(
-        Recorder,
-        RECORDER.name,
-        args,
-        executor=EventsExecutor,
-        done=lambda n: n.done.is_set(),
-        finish=_close,
-    )
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

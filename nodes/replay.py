@@ -50,11 +50,12 @@ from kinestream.core.graph import (
     ROTATIONS,
 )
 from kinestream.nodes.qos_profiles import stream_profile
+from kinestream.nodes.spin import run_nodes
 from kinestream.nodes.streamer import (
     Streamer,
     StreamingNode,
-    run_stream_node,
     step_range,
+    stream_run,
 )
 from kinestream_msgs.msg import (
     AnalogFrame,
@@ -188,9 +189,12 @@ class CaptureReplay(StreamingNode):
             yield self._viz, markers_view(capture, index, self._frame_id)
 
 
+RUN = stream_run(CaptureReplay, MOCAP_REPLAY.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the replay node until shut down; 1 on a bad capture file or parameter."""
-    return run_stream_node(CaptureReplay, MOCAP_REPLAY.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

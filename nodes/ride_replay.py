@@ -41,7 +41,8 @@ from kinestream.core.ride.parameters import load_winx
 from kinestream.core.ride.session import read_profile, ride_stream
 from kinestream.nodes.joint_messages import header, joint_state
 from kinestream.nodes.qos_profiles import stream_profile
-from kinestream.nodes.streamer import Streamer, StreamingNode, run_stream_node
+from kinestream.nodes.spin import run_nodes
+from kinestream.nodes.streamer import Streamer, StreamingNode, stream_run
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -140,9 +141,12 @@ class RideReplay(StreamingNode):
         )
 
 
+RUN = stream_run(RideReplay, RIDE_REPLAY.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the ride replay until shut down; 1 on a bad file or parameter."""
-    return run_stream_node(RideReplay, RIDE_REPLAY.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -89,7 +89,7 @@ from kinestream.core.ride.parameters import STANDARD_GRAVITY
 from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import header
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 from kinestream_msgs.msg import ReplayStatus, RideSafety
 
 if TYPE_CHECKING:
@@ -460,11 +460,12 @@ def _finish(node: RideSafetyNode) -> int:
     return 0
 
 
+RUN = NodeRun(RideSafetyNode, RIDE_SAFETY.name, finish=_finish, stopping=RideSafetyNode.stop)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the safety monitor until shut down; 1 on a bad parameter."""
-    return run_node(
-        RideSafetyNode, RIDE_SAFETY.name, args, finish=_finish, stopping=RideSafetyNode.stop
-    )
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

@@ -31,7 +31,7 @@ from kinestream.nodes.gate import SubscriberGate
 from kinestream.nodes.joint_messages import names_match
 from kinestream.nodes.model_parameters import declare_model
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 
 EPSILON = 1e-6  # s: stamps of a nominal rate are not exact
 
@@ -72,9 +72,12 @@ class SkeletonNode(Node):
         self._gate.publish(self._publisher, skeleton_view(t, self.frame_id, lines))
 
 
+RUN = NodeRun(SkeletonNode, SKELETON_VIEW.name)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the skeleton node until shut down; 1 on a bad model."""
-    return run_node(SkeletonNode, SKELETON_VIEW.name, args)
+    return run_nodes([RUN], args)
 
 
 if __name__ == '__main__':

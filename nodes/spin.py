@@ -1,4 +1,4 @@
-"""Running a node until it is shut down or done, with a clear error for bad parameters.
+"""Running nodes until shut down or done, with a clear error for bad parameters.
 
 Before rclpy starts, the process's environment decides who can reach the
 graph (:mod:`kinestream.nodes.network`): a node run alone stays on this host
@@ -13,7 +13,8 @@ import os
 import signal
 import sys
 import threading
-from typing import TYPE_CHECKING, TypeVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
@@ -24,67 +25,101 @@ from kinestream.core.errors import KinestreamError
 from kinestream.nodes.network import network_environment
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
 
     from rclpy.node import Node
 
-N = TypeVar('N', bound='Node')
 SPIN_PERIOD = 0.1  # s between looks at ``done``
 
 
-def run_node(
-    factory: Callable[[], N],
-    name: str,
-    args: list[str] | None,
-    *,
-    executor: Callable[[], Executor] = EventsExecutor,
-    done: Callable[[N], bool] | None = None,
-    finish: Callable[[N], int] | None = None,
-    stopping: Callable[[N], None] | None = None,
-) -> int:
-    """Create the node and spin it until SIGINT, SIGTERM or ``done(node)``.
+@dataclass(frozen=True)
+class NodeRun:
+    """How a node module's node runs: what makes it, and what it does at the end.
 
-    The default executor is rclpy's EventsExecutor: it hands each message to
-    its callback as it comes, several times faster than the wait-set executors.
+    Attributes:
+        factory: makes the node (its parameters from the process's arguments).
+        name: its ROS node name, also the prefix of its errors on stderr.
+        executor: what spins it when it runs alone in its process.
+        done: whether it has done its job (the process may end).
+        finish: runs before it is destroyed; its exit code.
+        stopping: its last word, while it can still publish, when it is asked to stop.
+
+    """
+
+    factory: Callable[[], Any]
+    name: str
+    executor: Callable[[], Executor] = EventsExecutor
+    done: Callable[[Any], bool] | None = None
+    finish: Callable[[Any], int] | None = None
+    stopping: Callable[[Any], None] | None = None
+
+
+def run_nodes(runs: Sequence[NodeRun], args: list[str] | None) -> int:
+    """Create the nodes and spin them in this process until SIGINT, SIGTERM or one is done.
+
+    One node is spun by its own executor; several share one EventsExecutor,
+    rclpy's fastest: it hands each message to its callback as it comes,
+    several times faster than the wait-set executors, and the nodes of one
+    process exchange messages without leaving it (Fast DDS's intra-process
+    delivery).
 
     SIGINT and SIGTERM only ask the spinning loop to stop (within
     :data:`SPIN_PERIOD`): rclpy's own signal handlers, which shut the context
     down at once, are not installed, so no callback is cut short and the
     executor never waits on a context shut down under it (an RCLError, exit
     1, when the signal came between its check and its wait).
-    ``stopping(node)`` then runs while the node can still publish: its last
-    word, before it goes.
-    ``finish(node)`` runs before the node is destroyed and gives the exit
-    code (0 without it); 1 when the node cannot be created (the message names
-    the parameter or file at fault).
+    Each node not done then says its last word (``stopping``), as it does when
+    a launch script stops it once the graph's main node is done;
+    ``finish`` runs for each before the nodes are destroyed and gives the exit
+    code (the largest; 0 without any). The exit code is 1 when a node cannot
+    be created (the message names the node and the parameter or file at fault).
     """
+    label = '+'.join(run.name for run in runs)
     environment, warning = network_environment(os.environ)
     os.environ.update(environment)
     if warning is not None:
-        print(f'{name}: warning: {warning}', file=sys.stderr)
-    asked = threading.Event()  # a signal asked the node to stop
+        print(f'{label}: warning: {warning}', file=sys.stderr)
+    asked = threading.Event()  # a signal asked the nodes to stop
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: asked.set())
+    nodes: list[Node] = []
     try:
-        node = factory()
+        nodes.extend(run.factory() for run in runs)
     except (KinestreamError, ValueError) as err:
-        print(f'{name}: {err}', file=sys.stderr)
+        print(f'{runs[len(nodes)].name}: {err}', file=sys.stderr)
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
         return 1
-    spinner = executor()
-    spinner.add_node(node)
+    members = list(zip(runs, nodes, strict=True))
     code = 0
     try:
-        while rclpy.ok() and not asked.is_set() and not (done is not None and done(node)):
-            spinner.spin_once(timeout_sec=SPIN_PERIOD)
-        if stopping is not None and asked.is_set():
-            stopping(node)
+        _spin(members, asked)
     except ExternalShutdownException:
         pass
     finally:
-        if finish is not None:
-            code = finish(node)
-        node.destroy_node()
+        for run, node in members:
+            if run.finish is not None:
+                code = max(code, run.finish(node))
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _done(run: NodeRun, node: Node) -> bool:
+    return run.done is not None and run.done(node)
+
+
+def _spin(members: list[tuple[NodeRun, Node]], asked: threading.Event) -> None:
+    """Spin until asked, shut down or one node done; then the last word of those not done."""
+    spinner = members[0][0].executor() if len(members) == 1 else EventsExecutor()
+    for _, node in members:
+        spinner.add_node(node)
+    while rclpy.ok() and not asked.is_set() and not any(_done(*m) for m in members):
+        spinner.spin_once(timeout_sec=SPIN_PERIOD)
+    if rclpy.ok():
+        for run, node in members:
+            if run.stopping is not None and (asked.is_set() or not _done(run, node)):
+                run.stopping(node)

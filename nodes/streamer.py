@@ -39,7 +39,7 @@ from kinestream.core.capture.timeline import Schedule, sec_nanosec
 from kinestream.core.graph import STATUS
 from kinestream.nodes.gate import WAIT_NODES, parse_wait_nodes, published_only, unready
 from kinestream.nodes.qos_profiles import qos_profile
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun
 from kinestream_msgs.msg import ReplayStatus
 from kinestream_msgs.srv import Seek
 
@@ -416,12 +416,11 @@ def _drain(node: StreamingNode) -> int:
     return 0
 
 
-def run_stream_node(factory: Callable[[], StreamingNode], name: str, args: list[str] | None) -> int:
-    """Spin a streaming node until shut down (or finished, with exit_on_finish); 1 on bad input."""
-    return run_node(
+def stream_run(factory: Callable[[], StreamingNode], name: str) -> NodeRun:
+    """How a streaming node runs: until shut down, or finished with ``exit_on_finish``."""
+    return NodeRun(
         factory,
         name,
-        args,
         executor=lambda: MultiThreadedExecutor(num_threads=2),
         done=_finished,
         finish=_drain,

@@ -28,7 +28,7 @@ from conftest import decoded, gentle_ride, wait_for
 
 from kinestream.launch.processes import graph_environment, node_processes
 from kinestream.nodes.network import DECISION_VARIABLE, PROFILE, PROFILE_VARIABLE, RANGE_VARIABLE
-from kinestream.nodes.spin import run_node
+from kinestream.nodes.spin import NodeRun, run_nodes
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -150,7 +150,7 @@ def test_open_discovery_range_is_a_choice_with_a_warning(capsys, monkeypatch) ->
         msg = 'no node here'
         raise ValueError(msg)
 
-    assert run_node(refuse, 'alone', []) == 1
+    assert run_nodes([NodeRun(refuse, 'alone')], []) == 1
     assert os.environ[RANGE_VARIABLE] == 'SUBNET'
     assert PROFILE_VARIABLE not in os.environ
     assert 'alone: warning: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET' in capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pytest
 from conftest import run_script as launch
 
 from kinestream.core.bag.reader import read_decoded
@@ -27,6 +28,10 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 RELATIVE = 1e-6  # of each column's peak
+#: the graph as node processes, and all of it in one process (--one-process)
+PROCESSES = pytest.mark.parametrize(
+    'processes', [(), ('--one-process',)], ids=['node_processes', 'one_process']
+)
 TIMEOUT = 300.0  # s
 
 
@@ -45,8 +50,9 @@ def assert_equal_columns(streamed: np.ndarray, offline: np.ndarray, what: str) -
     )
 
 
+@PROCESSES
 def test_static_optimization_streamed_equals_offline_and_opensim(
-    tmp_path: Path, data: Path
+    tmp_path: Path, data: Path, processes: tuple[str, ...]
 ) -> None:
     """gait2392's SO trial through the graph with foot_floor_loads.xml as it is."""
     folder = data / 'opensim' / 'gait2392_so'
@@ -61,6 +67,7 @@ def test_static_optimization_streamed_equals_offline_and_opensim(
         *('--grf', str(folder / 'subject01_walk1_grf.mot'), '--loads', str(loads)),
         *('--actuators', str(actuators), '--muscles', 'polynomial', '--p', '2'),
         *('--cutoff', '0', '--rate', '0', '--record', str(bag)),
+        *processes,
         timeout=TIMEOUT,
     )
     assert result.returncode == 0, result.stderr
@@ -110,7 +117,10 @@ def test_static_optimization_streamed_equals_offline_and_opensim(
     assert within.all()  # the issue asks for 90%; every one of them is
 
 
-def test_side_step_streamed_equals_offline(tmp_path: Path, data: Path) -> None:
+@PROCESSES
+def test_side_step_streamed_equals_offline(
+    tmp_path: Path, data: Path, processes: tuple[str, ...]
+) -> None:
     """ChgtDirection04 through calibration, IK and ID nodes, against the same steps offline."""
     tables = data / 'custom'
     capture_file = tables / 'ChgtDirection04.c3d'
@@ -120,6 +130,7 @@ def test_side_step_streamed_equals_offline(tmp_path: Path, data: Path) -> None:
         *('--c3d', str(capture_file), '--model', 'custom', '--tables', str(tables)),
         *('--height', '1.78', '--mass', '80', '--plates', '1=LFoot,2=RFoot'),
         *('--rate', '0', '--record', str(bag)),
+        *processes,
         timeout=TIMEOUT,
     )
     assert result.returncode == 0, result.stderr
