@@ -51,6 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
+from kinestream.core.gait import ik_kernels
 from kinestream.core.gait.filtering import CausalDifferentiator
 from kinestream.core.model.multibody import JointFrames
 
@@ -64,6 +65,7 @@ if TYPE_CHECKING:
 
     FloatArray = npt.NDArray[np.float64]
     BoolArray = npt.NDArray[np.bool_]
+    IntArray = npt.NDArray[np.intp]
 
 LOG = logging.getLogger(__name__)
 MAX_ITERATIONS = 50
@@ -311,6 +313,7 @@ class InverseKinematics:
         self.joints = JointFrames(self.model, joints)
         self.joint_of = np.array([joints.index(j) for j in parents], dtype=np.intp)
         self.offsets = np.stack([self.model.frames[f].placement.translation for f in self.frames])
+        self._drivers = np.asarray(self.multibody.drivers, dtype=np.intp)
 
     def set_locations(self, locations: FloatArray) -> None:
         """Move the matched markers to (M, 3) locations in their bodies, m."""
@@ -349,11 +352,28 @@ class InverseKinematics:
 
     def _jacobian(self, q: FloatArray, positions: FloatArray) -> FloatArray:
         """(3M, n) Jacobian of the marker positions (M, 3), which are those at q (n,)."""
+        every = np.arange(3 * len(self.frames))
+        return self._marker_jacobian(q, positions, every, np.ones(len(every)))
+
+    def _marker_jacobian(
+        self, q: FloatArray, positions: FloatArray, rows: IntArray, sqrt_w: FloatArray
+    ) -> FloatArray:
+        """(R, n) ``rows`` of :meth:`_jacobian`, each times its ``sqrt_w`` (R,)."""
         q_pin, slopes, _ = self.multibody.terms(q[None, :])
-        coupling = slopes[0][:, None] * self.multibody.incidence  # (nv, n)
         pin.computeJointJacobians(self.model, self.data, q_pin[0])
-        jacobian = self.joints.point_jacobians(self.data, self.joint_of, positions)
-        return np.asarray(jacobian.reshape(-1, self.model.nv) @ coupling)
+        return np.asarray(
+            ik_kernels.weighted_jacobian(
+                np.ascontiguousarray(self.data.J),
+                self.joints.masks,
+                self.joint_of,
+                positions,
+                self._drivers,
+                slopes[0],
+                rows,
+                sqrt_w,
+                self.multibody.nq,
+            )
+        )
 
     def _residual(
         self,
@@ -382,15 +402,17 @@ class InverseKinematics:
         self,
         q: FloatArray,
         positions: FloatArray,
-        rows: BoolArray,
+        rows: IntArray,
         sqrt_w: FloatArray,
-        task_sqrt: FloatArray,
+        tasks: FloatArray,
     ) -> FloatArray:
-        """(R, n) Jacobian of :meth:`_residual`'s residual at q (markers at ``positions``)."""
-        weighted = self._jacobian(q, positions)[rows] * sqrt_w[:, None]
-        if self.task_index.size:
-            weighted = np.vstack([weighted, self._task_rows * task_sqrt[:, None]])
-        return weighted
+        """(R, n) Jacobian of :meth:`_residual`'s residual at q (markers at ``positions``).
+
+        ``rows``: (R_m,) the visible markers' coordinates (3 m + axis);
+        ``tasks``: (T, n) the coordinate tasks' weighted rows, which end it.
+        """
+        weighted = self._marker_jacobian(q, positions, rows, sqrt_w)
+        return np.vstack([weighted, tasks]) if len(tasks) else weighted
 
     def solve_frame(
         self,
@@ -427,15 +449,19 @@ class InverseKinematics:
         # where a coordinate's column happens to vanish (a glenohumeral J1 while J2 is 0) it is
         # still solved for
         observed = self.free & (self._moves[visible].any(axis=0) | self._tasked)
-        diagonal = np.diag_indices(int(observed.sum()))
+
+        marker_rows = np.flatnonzero(rows)
+        tasks = self._task_rows * task_sqrt[:, None]
+        observed_index = np.flatnonzero(observed)
 
         def normal_equations(
             q: FloatArray, positions: FloatArray, residual: FloatArray
         ) -> tuple[FloatArray, FloatArray]:
-            j = self._weighted_jacobian(q, positions, rows, sqrt_w, task_sqrt)[:, observed]
-            hessian = j.T @ j
-            hessian[diagonal] += pull
-            return hessian, j.T @ residual + pull * (q - held_at)[observed]
+            weighted = self._weighted_jacobian(q, positions, marker_rows, sqrt_w, tasks)
+            hessian, gradient = ik_kernels.normal_equations(
+                weighted, observed_index, residual, pull, q - held_at
+            )
+            return np.asarray(hessian), np.asarray(gradient)
 
         positions, errors, residual, cost = self._residual(q, targets, rows, sqrt_w, task_sqrt)
         objective = cost + pull * float(np.sum((q - held_at) ** 2))
@@ -451,7 +477,7 @@ class InverseKinematics:
             held = ((current <= low[observed]) & (gradient > 0)) | (
                 (current >= high[observed]) & (gradient < 0)
             )
-            step = _damped_step(hessian, gradient, ~held, damping)
+            step = np.asarray(ik_kernels.damped_step(hessian, gradient, ~held, damping, DAMPING))
             trial = q.copy()
             trial[observed] = np.clip(current + step, low[observed], high[observed])
             trial_positions, trial_errors, trial_residual, trial_cost = self._residual(
@@ -654,21 +680,6 @@ class KinematicsEstimate:
     udot: FloatArray
     valid: bool
     marker_rms: float
-
-
-def _damped_step(
-    hessian: FloatArray, gradient: FloatArray, moving: BoolArray, damping: float
-) -> FloatArray:
-    """The Levenberg-Marquardt step (k,) of the ``moving`` coordinates, the others 0.
-
-    Solves (H + damping diag(H) + DAMPING I) step = -gradient on the moving ones.
-    """
-    step = np.zeros(len(gradient))
-    sub = hessian[np.ix_(moving, moving)]
-    diagonal = np.diag_indices(len(sub))
-    sub[diagonal] = sub[diagonal] * (1.0 + damping) + DAMPING
-    step[moving] = np.linalg.solve(sub, -gradient[moving])
-    return step
 
 
 class StreamingInverseKinematics:
