@@ -6,7 +6,8 @@
    includes its own), for p = 2 (DAQP), p = 3 (SQP) and min/max (HiGHS).
    OpenSim 4.6's AnalyzeTool + StaticOptimization runs in the optional bench
    venv (.venv-opensim, made by `make bench`; skipped when absent) on the
-   same files. Targets: p = 2 <= 0.4 ms and >= 250x OpenSim, min/max <= 2 ms.
+   same files. Targets: p = 2 <= 0.4 ms and >= 250x OpenSim, min/max <= 2 ms;
+   the lengths and moment arms of the 92 muscles alone <= 0.1 ms.
 2. The same on CusToM's side step (its own model, 200 Hz, 195 frames, p = 2,
    many frames beyond the muscles' capacity): target <= 1 ms on the frames
    that overflow.
@@ -58,6 +59,7 @@ FOLDER = DATA / 'gait2392_so'
 CUSTOM = DATA.parent / 'custom'
 PASSES = 3  # the trial solved this many times in a row; the fastest pass counts
 TARGET_P2, TARGET_OPENSIM, TARGET_MIN_MAX, TARGET_OVERFLOW = 0.4e-3, 250.0, 2e-3, 1e-3  # s, x
+TARGET_ARMS = 0.1e-3  # s: the lengths and moment arms of the 92 muscles
 
 
 class Problem(NamedTuple):
@@ -263,6 +265,17 @@ def side_step_section() -> None:
     compare_solvers('CusToM side step', problems(optimization, q, u, tau), len(q))
 
 
+def path_seconds(paths: MusclePaths, q: np.ndarray) -> float:
+    """Best of PASSES of the mean time of ``paths.frame`` over the frames of (F, n) q, s."""
+    best = np.inf
+    for _ in range(PASSES):
+        start = time.perf_counter()
+        for frame in q:
+            paths.frame(frame)
+        best = min(best, (time.perf_counter() - start) / len(q))
+    return best
+
+
 def main() -> int:
     paths, actuators, kinematics, loads = so_trial()
     opensim = opensim_run('opensim_so.py', FOLDER)
@@ -303,6 +316,12 @@ def main() -> int:
         print(f'   ours, {label}: {best * 1e3:.3f} ms per frame{ratio}{goal}  {statuses}')
         if label.startswith('polynomial p = 2'):
             found = problems(optimization, trial.q, trial.u, trial.tau)
+    arms = path_seconds(paths, trial.q)
+    print(
+        f'   lengths and moment arms of the {len(paths.muscles)} muscles alone: '
+        f'{arms * 1e3:.3f} ms per frame (target <= {TARGET_ARMS * 1e3:g} ms: '
+        f'{verdict(arms <= TARGET_ARMS)})'
+    )
     side_step_section()
     compare_solvers('gait2392 SO trial', found, len(trial.q))
     return 0

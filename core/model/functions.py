@@ -9,17 +9,21 @@ the cubic through the four end knots), extrapolated linearly outside its knots.
 
 from __future__ import annotations
 
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from kinestream.core.model import spline_kernels
+
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     import numpy.typing as npt
 
     FloatArray = npt.NDArray[np.float64]
+    IntArray = npt.NDArray[np.intp]
 
 #: Fewer knots than this make a SimmSpline a straight line between them.
 SPLINE_MIN_KNOTS = 3
@@ -124,29 +128,22 @@ class SimmSpline:
     _coefficients: tuple[FloatArray, FloatArray, FloatArray] = field(
         init=False, repr=False, compare=False
     )
-    _floats: tuple[list[float], list[float], list[float]] = field(
+    #: knots, values, b, c, d as (1, K) rows and the count (1,): :class:`FunctionBank`'s table
+    table: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, IntArray] = field(
         init=False, repr=False, compare=False
     )
 
     def __post_init__(self) -> None:
         coefficients = fmm_coefficients(self.x, self.y)
         object.__setattr__(self, '_coefficients', coefficients)
-        object.__setattr__(self, '_floats', tuple(c.tolist() for c in coefficients))
+        rows = (np.asarray(self.x), np.asarray(self.y), *coefficients)
+        table = tuple(np.asarray(r, dtype=np.float64)[None, :] for r in rows)
+        object.__setattr__(self, 'table', (*table, np.array([len(self.x)], dtype=np.intp)))
 
     def one(self, x: float) -> tuple[float, float, float]:
         """Value, first and second derivative at one x, as floats."""
-        b, c, d = self._floats
-        knots, values = self.x, self.y
-        if x < knots[0] or x > knots[-1]:
-            end = 0 if x < knots[0] else len(knots) - 1
-            return values[end] + (x - knots[end]) * b[end], b[end], 0.0
-        i = _segment(knots, x)
-        dx = x - knots[i]
-        return (
-            values[i] + dx * (b[i] + dx * (c[i] + dx * d[i])),
-            b[i] + dx * (2.0 * c[i] + 3.0 * dx * d[i]),
-            2.0 * c[i] + 6.0 * d[i] * dx,
-        )
+        f, d1, d2 = spline_kernels.simm_values(np.array([x], dtype=np.float64), *self.table)[0]
+        return float(f), float(d1), float(d2)
 
     def __call__(self, x: FloatArray, derivative: int = 0) -> FloatArray:
         """Value (derivative 0), first (1) or second (2) derivative at every x."""
@@ -176,10 +173,6 @@ class SimmSpline:
         return value, first, second
 
 
-def _segment(knots: tuple[float, ...], x: float) -> int:
-    return min(max(bisect_right(knots, x) - 1, 0), len(knots) - 2)
-
-
 def value_and_derivatives(
     function: Function, x: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -205,6 +198,77 @@ def scalar_value_and_derivatives(function: Function, x: float) -> tuple[float, f
         return function.value, 0.0, 0.0
     values = value_and_derivatives(function, np.array([x]))
     return float(values[0][0]), float(values[1][0]), float(values[2][0])
+
+
+class FunctionBank:
+    """Functions of one variable, evaluated together, each at its own x.
+
+    Splines (scaled by multipliers or not) go through one compiled call
+    (:func:`kinestream.core.model.spline_kernels.simm_values`), linear functions
+    and constants are vectorised, any other function is evaluated alone.
+
+    Args:
+        functions: the E functions.
+
+    """
+
+    def __init__(self, functions: Sequence[Function]) -> None:
+        self.size = len(functions)
+        unscaled = [_unscaled(f) for f in functions]
+        # the scales folded into the splines' tables and the lines' coefficients
+        self._splines = np.array(
+            [isinstance(f, SimmSpline) for _, f in unscaled], dtype=np.intp
+        ).nonzero()[0]
+        splines = [(scale, f) for scale, f in unscaled if isinstance(f, SimmSpline)]
+        width = max((len(f.x) for _, f in splines), default=1)
+
+        def row(r: int) -> FloatArray:
+            scaled = [
+                (scale if r else 1.0) * np.pad(f.table[r][0], (0, width - len(f.x)), mode='edge')
+                for scale, f in splines
+            ]
+            return np.stack(scaled) if scaled else np.zeros((0, width))
+
+        self._table = (*(row(r) for r in range(5)), np.array([len(f.x) for _, f in splines]))
+        self._slopes = np.array(
+            [scale * f.slope if isinstance(f, Linear) else 0.0 for scale, f in unscaled]
+        )
+        self._intercepts = np.array(
+            [
+                scale * f.intercept
+                if isinstance(f, Linear)
+                else scale * f.value
+                if isinstance(f, Constant)
+                else 0.0
+                for scale, f in unscaled
+            ]
+        )
+        self._others = [
+            (e, scale, f)
+            for e, (scale, f) in enumerate(unscaled)
+            if not isinstance(f, SimmSpline | Linear | Constant)
+        ]
+
+    def __call__(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """f, f' and f'' (E,) each of the functions, function e at x[e] (E,)."""
+        value = self._slopes * x + self._intercepts  # the lines and constants; 0 elsewhere
+        first = self._slopes.copy()
+        second = np.zeros(self.size)
+        if self._splines.size:
+            out = spline_kernels.simm_values(x[self._splines], *self._table)
+            value[self._splines], first[self._splines], second[self._splines] = out.T
+        for e, scale, function in self._others:
+            f, d1, d2 = scalar_value_and_derivatives(function, float(x[e]))
+            value[e], first[e], second[e] = scale * f, scale * d1, scale * d2
+        return value, first, second
+
+
+def _unscaled(function: Function) -> tuple[float, Function]:
+    """(scale, g) with ``function`` = scale g and g not a Multiplier."""
+    if isinstance(function, Multiplier):
+        scale, inner = _unscaled(function.function)
+        return function.scale * scale, inner
+    return 1.0, function
 
 
 def fmm_coefficients(

@@ -25,9 +25,9 @@ from kinestream.core.errors import ModelError
 from kinestream.core.model.functions import (
     Constant,
     Function,
+    FunctionBank,
     Linear,
     Multiplier,
-    scalar_value_and_derivatives,
     value_and_derivatives,
 )
 from kinestream.core.model.osim import GROUND, ROTATION, OsimModel, tree_order
@@ -60,6 +60,8 @@ class Multibody:
         coupled: the Pinocchio dofs that are not simply equal to their coordinate.
         incidence: (nv, n) 1 where a Pinocchio dof is driven by a coordinate; the
             coupling Jacobian dq_pin/dq is ``coupling(q)[:, None] * incidence``.
+        coupled_functions: the functions of the ``coupled`` dofs, evaluated together.
+        coupled_index: ``coupled`` as an index array.
 
     """
 
@@ -73,6 +75,8 @@ class Multibody:
     rotational: npt.NDArray[np.bool_]
     coupled: tuple[int, ...]
     incidence: FloatArray
+    coupled_functions: FunctionBank
+    coupled_index: IntArray
 
     @property
     def nq(self) -> int:
@@ -96,11 +100,11 @@ class Multibody:
         q_pin = x  # a copy already: fancy indexing
         slopes = np.ones(x.shape)
         curvatures = np.zeros(x.shape)
-        if x.shape[0] == 1:  # one frame (inverse kinematics): plain floats
-            row = x[0].tolist()
-            for k in self.coupled:
-                q_pin[0, k], slopes[0, k], curvatures[0, k] = scalar_value_and_derivatives(
-                    self.functions[k], row[k]
+        if x.shape[0] == 1:  # one frame (inverse kinematics): every function in one call
+            if self.coupled:
+                coupled = self.coupled_index
+                q_pin[0, coupled], slopes[0, coupled], curvatures[0, coupled] = (
+                    self.coupled_functions(x[0, coupled])
                 )
             return q_pin, slopes, curvatures
         for k in self.coupled:
@@ -299,6 +303,7 @@ def build_multibody(osim: OsimModel) -> Multibody:
     drivers = np.array(builder.drivers, dtype=np.intp)
     incidence = np.zeros((len(drivers), len(coordinates)))
     incidence[np.arange(len(drivers)), drivers] = 1.0
+    coupled = tuple(k for k, f in enumerate(builder.functions) if f != Linear(1.0, 0.0))
     return Multibody(
         model=model,
         coordinates=tuple(c.name for c in coordinates),
@@ -308,6 +313,8 @@ def build_multibody(osim: OsimModel) -> Multibody:
         functions=tuple(builder.functions),
         body_frames=builder.body_frames,
         rotational=np.isin(np.arange(len(coordinates)), builder.rotation_drivers),
-        coupled=tuple(k for k, f in enumerate(builder.functions) if f != Linear(1.0, 0.0)),
+        coupled=coupled,
         incidence=incidence,
+        coupled_functions=FunctionBank([builder.functions[k] for k in coupled]),
+        coupled_index=np.array(coupled, dtype=np.intp),
     )

@@ -23,9 +23,10 @@ import pinocchio as pin
 
 from kinestream.core.errors import ModelError
 from kinestream.core.model.custom import MIRROR, REFERENCE_HEIGHT, read_rows
-from kinestream.core.model.functions import Constant, scalar_value_and_derivatives
-from kinestream.core.model.multibody import JointFrames, cross, moving_coordinates
+from kinestream.core.model.functions import Constant, FunctionBank
+from kinestream.core.model.multibody import JointFrames, moving_coordinates
 from kinestream.core.model.osim import XmlReader, parse_xml
+from kinestream.core.muscles import path_kernels
 from kinestream.core.muscles.hill import THELEN, read_thelen_curves
 
 if TYPE_CHECKING:
@@ -211,6 +212,7 @@ class MusclePaths:
         joints = sorted({f.parentJoint for f in frames})
         self._joints = JointFrames(model, joints)
         self._joint_of = np.array([joints.index(f.parentJoint) for f in frames], dtype=np.intp)
+        self._drivers = np.asarray(multibody.drivers, dtype=np.intp)
         # body frame in its joint frame
         self._rotation_in_joint = np.stack([f.placement.rotation for f in frames])
         self._translation_in_joint = np.stack([f.placement.translation for f in frames])
@@ -223,6 +225,11 @@ class MusclePaths:
                     self._fixed[k, axis] = function(np.zeros(1))[0]
                 else:
                     self._sliding.append((k, axis, index[coordinate], function))
+        # (point, axis, coordinate) of each sliding location, and its functions
+        self._slides = tuple(
+            np.array([entry[i] for entry in self._sliding], dtype=np.intp) for i in range(3)
+        )
+        self._slide_functions = FunctionBank([entry[3] for entry in self._sliding])
         self._moving = [k for k, p in enumerate(points) if p.moving is not None]
         self._is_moving = np.zeros(len(points), dtype=bool)
         self._is_moving[self._moving] = True
@@ -258,10 +265,11 @@ class MusclePaths:
         """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
         locations = self._fixed.copy()
         derivatives = np.zeros((len(self._points), 3, self.multibody.nq))
-        for k, axis, j, function in self._sliding:
-            value, slope, _ = scalar_value_and_derivatives(function, float(q[j]))
-            locations[k, axis] = value
-            derivatives[k, axis, j] = slope
+        if self._sliding:
+            point, axis, coordinate = self._slides
+            value, slope, _ = self._slide_functions(np.asarray(q, dtype=np.float64)[coordinate])
+            locations[point, axis] = value
+            derivatives[point, axis, coordinate] = slope
         return locations, derivatives
 
     def active(self, q: FloatArray) -> npt.NDArray[np.bool_]:
@@ -277,49 +285,41 @@ class MusclePaths:
 
         A segment from point A to point B, unit vector u, lengthens at
         u . (v_B - v_A); a point p on joint j moves at v_O + w x p from the joint's
-        Jacobian, so u . v_p = [u, p x u] . J_j v: each segment end puts a
-        wrench [+-u, p x (+-u)] (ground frame) on its joint, and
-        dL/dq_pin = sum over ends of wrench . J_j, summed per muscle and joint
-        before the one product with the joints' Jacobians.
+        Jacobian, so u . v_p = [u, p x u] . J_j v: each point's pull (the sum of
+        its segments' +-u) puts a wrench [pull, p x pull] (ground frame) on its
+        joint, and dL/dq_pin is the sum of the wrenches . J_j
+        (:func:`kinestream.core.muscles.path_kernels.lengths_and_arms`).
         """
         model, data, joints = self.multibody.model, self.data, self._joints
         q_pin, slopes, _ = self.multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
-        coupling = self.coupling = slopes[0][:, None] * self.multibody.incidence
+        self.coupling = slopes[0][:, None] * self.multibody.incidence
         pin.computeJointJacobians(model, data, q_pin[0])
         local, dlocal = self._locations(q)
         # body-frame location -> joint frame -> ground
         rotation_in_joint = self._rotation_in_joint
         in_joint = np.einsum('pij,pj->pi', rotation_in_joint, local) + self._translation_in_joint
         rotations, positions = joints.points(data, self._joint_of, in_joint)
-        # segments: consecutive active points of the same muscle, all muscles at once
-        chosen = np.flatnonzero(self.active(q))
-        owner = self._muscle_of[chosen]
-        same = owner[1:] == owner[:-1]
-        start, end, owner = chosen[:-1][same], chosen[1:][same], owner[:-1][same]
-        segments = positions[end] - positions[start]
-        norms = np.sqrt(np.einsum('si,si->s', segments, segments))
-        if np.any(norms == 0):
-            names = sorted({self.names[m] for m in owner[norms == 0]})
+        lengths, arms, pulls, zero = path_kernels.lengths_and_arms(
+            positions,
+            np.flatnonzero(self.active(q)),
+            self._muscle_of,
+            self._joint_of,
+            np.ascontiguousarray(data.J),
+            joints.masks,
+            self._drivers,
+            slopes[0],
+            len(self.muscles),
+            self.multibody.nq,
+        )
+        if zero.any():
+            names = sorted(self.names[m] for m in np.flatnonzero(zero))
             msg = f'muscles {", ".join(names)}: zero-length path segment'
             raise ModelError(msg)
-        units = segments / norms[:, None]
-        muscles = len(self.muscles)
-        lengths = np.bincount(owner, norms, minlength=muscles).astype(np.float64)
-        ends = np.concatenate([end, start])
-        directions = np.concatenate([units, -units])
-        owners = np.concatenate([owner, owner])
-        wrenches = np.concatenate([directions, cross(positions[ends], directions)], axis=1)
-        count = len(joints.joints)
-        slots = (owners * count + self._joint_of[ends])[:, None] * 6 + np.arange(6)
-        summed = np.bincount(slots.ravel(), wrenches.ravel(), minlength=muscles * count * 6)
-        jacobians = joints.jacobians(data).reshape(count * 6, model.nv)
-        arms = -(summed.reshape(muscles, count * 6) @ jacobians) @ coupling
         # moving points also move on their body: d(location)/dq, rotated to ground
-        moved = np.flatnonzero(self._is_moving[ends])
-        if moved.size:
-            k = ends[moved]
+        if self._moving:
+            k = np.asarray(self._moving)
             slide = np.einsum('pij,pjk,pkn->pin', rotations[k], rotation_in_joint[k], dlocal[k])
-            np.add.at(arms, owners[moved], -np.einsum('pi,pin->pn', directions[moved], slide))
+            np.add.at(arms, self._muscle_of[k], -np.einsum('pi,pin->pn', pulls[k], slide))
         return lengths, arms
 
 

@@ -1,10 +1,22 @@
-"""OpenSim's functions: SimmSpline interpolates, its derivatives are consistent, one x = many x."""
+"""OpenSim's functions: SimmSpline interpolates, its derivatives are consistent, one x = many x.
+
+A FunctionBank (splines compiled, all at once) equals each function evaluated by numpy.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from kinestream.core.model.functions import Linear, Multiplier, SimmSpline, value_and_derivatives
+from kinestream.core.model.functions import (
+    Constant,
+    FunctionBank,
+    Linear,
+    Multiplier,
+    PiecewiseLinear,
+    Polynomial,
+    SimmSpline,
+    value_and_derivatives,
+)
 
 # gait2392's knee_r translation1 knots, from the model file
 KNOTS = (
@@ -68,3 +80,30 @@ def test_functions_multiplier_scales_every_derivative() -> None:
     ):
         np.testing.assert_allclose(ours, 1.14724 * plain)
     np.testing.assert_allclose(value_and_derivatives(Linear(2.0, 1.0), x)[0], 2 * x + 1)
+
+
+def test_functions_bank_equals_each_function_alone() -> None:
+    # splines of different knot counts (scaled twice, or not), lines, a constant, and two
+    # functions the bank evaluates alone; each at points inside and outside its knots
+    functions = [
+        SimmSpline(KNOTS, VALUES),
+        Multiplier(-0.5, Multiplier(2.0, SimmSpline(KNOTS[:5], VALUES[:5]))),
+        SimmSpline(KNOTS[3:6], VALUES[3:6]),
+        SimmSpline(KNOTS[:2], VALUES[:2]),
+        Linear(2.0, 1.0),
+        Multiplier(3.0, Linear(-1.0)),
+        Constant(0.25),
+        Polynomial((1.0, -2.0, 0.5)),
+        PiecewiseLinear((0.0, 1.0, 2.0), (0.0, 2.0, 1.0)),
+    ]
+    bank = FunctionBank(functions)
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(-3.0, 3.0, (25, len(functions))):
+        # two points each: the splines' vectorised numpy path, not the compiled one
+        expected = np.array(
+            [
+                [part[0] for part in value_and_derivatives(f, np.array([v, v]))]
+                for f, v in zip(functions, x, strict=True)
+            ]
+        )
+        np.testing.assert_allclose(np.stack(bank(x), axis=1), expected, rtol=1e-13, atol=1e-15)
