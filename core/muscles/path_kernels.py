@@ -1,10 +1,25 @@
 """Compiled kernel of the muscle paths' lengths and moment arms (numba).
 
-:meth:`kinestream.core.muscles.paths.MusclePaths.frame` gets the path points
-in ground and the joints' Jacobians from Pinocchio; what is left, a few
-segments per muscle and a wrench per point on its joint, is a loop over
-a few hundred points where numpy's cost per call (two dozen calls of 5-20 us
-a frame) was most of the frame. Compiled on first use, cached on disk.
+:meth:`kinestream.core.muscles.paths.MusclePaths.frame` gets the joints'
+placements and Jacobians from Pinocchio; what is left, a few points and
+segments per muscle and a wrench per point on its joint, is a loop over a
+few hundred points where numpy's cost per call (two dozen calls of 5-20 us a
+frame) was most of the frame. Compiled on first use, cached on disk.
+
+The arguments come in four tuples:
+
+- ``frames``: (J, 3, 3) rotations and (J, 3) origins of the joints in ground
+  (``oMi``); (P,) each point's joint; (P, 3, 3) and (P, 3) its body's frame in
+  its joint's.
+- ``path``: (P, 3) each point in its body, m; (C,) the active points, in path
+  order (a muscle's points together); (P,) each point's muscle.
+- ``dofs``: (6, nv) Pinocchio's joint Jacobians (``data.J``: linear then
+  angular, ground axes about the ground origin); (J, nv) 1 on the dofs that
+  move each joint; (nv,) the coordinate driving each dof; (nv,) d q_pin / d q
+  of each dof with respect to it.
+- ``slides``: the body-frame coordinates of points that slide with a
+  coordinate: (S,) their point, axis (0-2) and coordinate, and (S,) the slope
+  of the location along that axis, m/rad (m/m).
 """
 
 from __future__ import annotations
@@ -20,45 +35,43 @@ if TYPE_CHECKING:
     FloatArray = npt.NDArray[np.float64]
     IntArray = npt.NDArray[np.intp]
     BoolArray = npt.NDArray[np.bool_]
+    Frames = tuple[FloatArray, FloatArray, IntArray, FloatArray, FloatArray]
+    Path = tuple[FloatArray, IntArray, IntArray]
+    Dofs = tuple[FloatArray, FloatArray, IntArray, FloatArray]
+    Slides = tuple[IntArray, IntArray, IntArray, FloatArray]
 
 
 @numba.njit(cache=True)
-def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters only
-    positions: FloatArray,
-    chosen: IntArray,
-    muscle_of: IntArray,
-    joint_of: IntArray,
-    jacobian: FloatArray,
-    masks: FloatArray,
-    drivers: IntArray,
-    slopes: FloatArray,
-    n_muscles: int,
-    n_coordinates: int,
-) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
-    """Path lengths, moment arms, each point's pull and the muscles with a zero-length segment.
+def ground_points(frames: Frames, local: FloatArray) -> FloatArray:
+    """(P, 3) the points ``local`` (P, 3, in their bodies) in ground, m."""
+    rotations, origins, joint_of, rotation_in_joint, translation_in_joint = frames
+    positions = np.empty(local.shape)
+    for p in range(local.shape[0]):
+        joint = joint_of[p]
+        for i in range(3):
+            in_joint = translation_in_joint[p, i]
+            for k in range(3):
+                in_joint += rotation_in_joint[p, i, k] * local[p, k]
+            positions[p, i] = in_joint
+        x, y, z = positions[p, 0], positions[p, 1], positions[p, 2]
+        for i in range(3):
+            positions[p, i] = (
+                origins[joint, i]
+                + rotations[joint, i, 0] * x
+                + rotations[joint, i, 1] * y
+                + rotations[joint, i, 2] * z
+            )
+    return positions
 
-    Args:
-        positions: (P, 3) the path points in ground, m.
-        chosen: (C,) the active points, in path order (a muscle's points together).
-        muscle_of: (P,) each point's muscle.
-        joint_of: (P,) each point's joint (row of ``masks``).
-        jacobian: (6, nv) Pinocchio's joint Jacobians (``data.J``): linear then
-            angular, ground axes about the ground origin.
-        masks: (J, nv) 1 on the dofs that move each joint.
-        drivers: (nv,) the coordinate driving each dof.
-        slopes: (nv,) d q_pin / d q of each dof with respect to its coordinate.
-        n_muscles: M.
-        n_coordinates: n.
 
-    Returns:
-        (M,) lengths, m; (M, n) moment arms -dL/dq, m (m/m for translations);
-        (P, 3) the unit vectors of the segments ending at each point less those
-        starting there (dL = pull . dp); (M,) True for a muscle with a
-        zero-length segment (its arms are then not computed).
+@numba.njit(cache=True)
+def segment_pulls(
+    positions: FloatArray, chosen: IntArray, muscle_of: IntArray, n_muscles: int
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Path lengths (M,), m; each point's pull (P, 3); the muscles with a zero-length segment.
 
-    A segment from A to B, unit vector u, lengthens at u . (v_B - v_A); a point
-    p on a joint moves at v_O + w x p, so pull . v_p = [pull, p x pull] . J v.
-
+    A point's pull is the unit vectors of the segments ending at it less those
+    starting there: the path lengthens at pull . v_p summed over its points.
     """
     lengths = np.zeros(n_muscles)
     pulls = np.zeros(positions.shape)
@@ -68,20 +81,36 @@ def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters on
         muscle = muscle_of[a]
         if muscle_of[b] != muscle:
             continue
-        dx = positions[b, 0] - positions[a, 0]
-        dy = positions[b, 1] - positions[a, 1]
-        dz = positions[b, 2] - positions[a, 2]
-        norm = np.sqrt(dx * dx + dy * dy + dz * dz)
+        norm = 0.0
+        for k in range(3):
+            norm += (positions[b, k] - positions[a, k]) ** 2
+        norm = np.sqrt(norm)
         if norm == 0.0:
             zero[muscle] = True
             continue
         lengths[muscle] += norm
-        pulls[b, 0] += dx / norm
-        pulls[b, 1] += dy / norm
-        pulls[b, 2] += dz / norm
-        pulls[a, 0] -= dx / norm
-        pulls[a, 1] -= dy / norm
-        pulls[a, 2] -= dz / norm
+        for k in range(3):
+            unit = (positions[b, k] - positions[a, k]) / norm
+            pulls[b, k] += unit
+            pulls[a, k] -= unit
+    return lengths, pulls, zero
+
+
+@numba.njit(cache=True)
+def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters only
+    frames: Frames, path: Path, dofs: Dofs, slides: Slides, n_muscles: int, n_coordinates: int
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Path lengths (M,), m, moment arms -dL/dq (M, n), m (m/m), and the zero-length muscles.
+
+    A point p on a joint moves at v_O + w x p, so pull . v_p = [pull, p x pull] . J v;
+    a sliding point also moves on its body, along its body's axis. A muscle
+    with a zero-length segment (True in the third result) has no arms.
+    """
+    rotations, _, joint_of, rotation_in_joint, _ = frames
+    local, chosen, muscle_of = path
+    jacobian, masks, drivers, slopes = dofs
+    positions = ground_points(frames, local)
+    lengths, pulls, zero = segment_pulls(positions, chosen, muscle_of, n_muscles)
     arms = np.zeros((n_muscles, n_coordinates))
     for p in range(positions.shape[0]):
         fx, fy, fz = pulls[p, 0], pulls[p, 1], pulls[p, 2]
@@ -103,4 +132,16 @@ def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters on
                 + mz * jacobian[5, k]
             )
             arms[muscle, drivers[k]] -= rate * slopes[k]
-    return lengths, arms, pulls, zero
+    point, axis, coordinate, slide = slides
+    for s in range(point.shape[0]):
+        p = point[s]
+        joint = joint_of[p]
+        # the body's axis in ground: the joint's rotation of its column in the joint frame
+        along = 0.0
+        for i in range(3):
+            direction = 0.0
+            for k in range(3):
+                direction += rotations[joint, i, k] * rotation_in_joint[p, k, axis[s]]
+            along += pulls[p, i] * direction
+        arms[muscle_of[p], coordinate[s]] -= along * slide[s]
+    return lengths, arms, zero

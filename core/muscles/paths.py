@@ -230,9 +230,6 @@ class MusclePaths:
             np.array([entry[i] for entry in self._sliding], dtype=np.intp) for i in range(3)
         )
         self._slide_functions = FunctionBank([entry[3] for entry in self._sliding])
-        self._moving = [k for k, p in enumerate(points) if p.moving is not None]
-        self._is_moving = np.zeros(len(points), dtype=bool)
-        self._is_moving[self._moving] = True
         conditions = [(k, p.condition) for k, p in enumerate(points) if p.condition is not None]
         self._conditional = np.array([k for k, _ in conditions], dtype=np.intp)
         self._condition_coordinate = np.array([index[c[0]] for _, c in conditions], dtype=np.intp)
@@ -262,15 +259,14 @@ class MusclePaths:
         return tuple(self.multibody.coordinates[j] for j in used)
 
     def _locations(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Point locations in their body frames (P, 3) and their derivatives (P, 3, n)."""
+        """Point locations in their body frames (P, 3), and the slope (S,) of each sliding one."""
         locations = self._fixed.copy()
-        derivatives = np.zeros((len(self._points), 3, self.multibody.nq))
-        if self._sliding:
-            point, axis, coordinate = self._slides
-            value, slope, _ = self._slide_functions(np.asarray(q, dtype=np.float64)[coordinate])
-            locations[point, axis] = value
-            derivatives[point, axis, coordinate] = slope
-        return locations, derivatives
+        if not self._sliding:
+            return locations, np.zeros(0)
+        point, axis, coordinate = self._slides
+        value, slope, _ = self._slide_functions(q[coordinate])
+        locations[point, axis] = value
+        return locations, slope
 
     def active(self, q: FloatArray) -> npt.NDArray[np.bool_]:
         """(P,) which path points count at coordinates q (n,)."""
@@ -291,23 +287,23 @@ class MusclePaths:
         (:func:`kinestream.core.muscles.path_kernels.lengths_and_arms`).
         """
         model, data, joints = self.multibody.model, self.data, self._joints
-        q_pin, slopes, _ = self.multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
+        q = np.asarray(q, dtype=np.float64)
+        q_pin, slopes, _ = self.multibody.terms(q[None, :])
         self.coupling = slopes[0][:, None] * self.multibody.incidence
         pin.computeJointJacobians(model, data, q_pin[0])
-        local, dlocal = self._locations(q)
-        # body-frame location -> joint frame -> ground
-        rotation_in_joint = self._rotation_in_joint
-        in_joint = np.einsum('pij,pj->pi', rotation_in_joint, local) + self._translation_in_joint
-        rotations, positions = joints.points(data, self._joint_of, in_joint)
-        lengths, arms, pulls, zero = path_kernels.lengths_and_arms(
-            positions,
-            np.flatnonzero(self.active(q)),
-            self._muscle_of,
-            self._joint_of,
-            np.ascontiguousarray(data.J),
-            joints.masks,
-            self._drivers,
-            slopes[0],
+        local, slide = self._locations(q)
+        rotations, origins = joints.placements(data)
+        lengths, arms, zero = path_kernels.lengths_and_arms(
+            (
+                np.ascontiguousarray(rotations),
+                np.ascontiguousarray(origins),
+                self._joint_of,
+                self._rotation_in_joint,
+                self._translation_in_joint,
+            ),
+            (local, np.flatnonzero(self.active(q)), self._muscle_of),
+            (np.ascontiguousarray(data.J), joints.masks, self._drivers, slopes[0]),
+            (*self._slides, slide),
             len(self.muscles),
             self.multibody.nq,
         )
@@ -315,11 +311,6 @@ class MusclePaths:
             names = sorted(self.names[m] for m in np.flatnonzero(zero))
             msg = f'muscles {", ".join(names)}: zero-length path segment'
             raise ModelError(msg)
-        # moving points also move on their body: d(location)/dq, rotated to ground
-        if self._moving:
-            k = np.asarray(self._moving)
-            slide = np.einsum('pij,pjk,pkn->pin', rotations[k], rotation_in_joint[k], dlocal[k])
-            np.add.at(arms, self._muscle_of[k], -np.einsum('pi,pin->pn', pulls[k], slide))
         return lengths, arms
 
 
