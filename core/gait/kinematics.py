@@ -250,7 +250,7 @@ class InverseKinematics:
         self.high = np.where(self.unbounded, np.inf, ranges[:, 1])
         # coordinates some marker depends on (structurally: at a generic configuration)
         generic = np.random.default_rng(0).uniform(-0.1, 0.1, multibody.nq)
-        _, jacobian = self.markers_and_jacobian(generic)
+        positions, jacobian = self.markers_and_jacobian(generic)
         moves = np.abs(jacobian.reshape(len(self.frames), 3, -1)).sum(axis=1) > 0  # (M, n)
         self._moves = moves
         self._tasked = np.isin(np.arange(multibody.nq), self.task_index)
@@ -265,6 +265,8 @@ class InverseKinematics:
                 'coordinates no marker depends on, held at their start: '
                 + ', '.join(self.unobservable)
             )
+        # one step, so that the compiled kernels are loaded now, not at a stream's first frame
+        self.solve_frame(positions, generic, max_iterations=1)
 
     def _tasks(self, tasks: Mapping[str, CoordinateTask]) -> None:
         names = self.multibody.coordinates

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     from kinestream.core.muscles.hill import ThelenCurves
 
     FloatArray = npt.NDArray[np.float64]
+    IntArray = npt.NDArray[np.intp]
 
 LOG = logging.getLogger(__name__)
 MUSCLE_TYPES = (
@@ -226,8 +227,13 @@ class MusclePaths:
                 else:
                     self._sliding.append((k, axis, index[coordinate], function))
         # (point, axis, coordinate) of each sliding location, and its functions
-        self._slides = tuple(
+        slide_point, slide_axis, slide_coordinate = (
             np.array([entry[i] for entry in self._sliding], dtype=np.intp) for i in range(3)
+        )
+        self._slides: tuple[IntArray, IntArray, IntArray] = (
+            slide_point,
+            slide_axis,
+            slide_coordinate,
         )
         self._slide_functions = FunctionBank([entry[3] for entry in self._sliding])
         conditions = [(k, p.condition) for k, p in enumerate(points) if p.condition is not None]
@@ -236,6 +242,8 @@ class MusclePaths:
         self._condition_range = np.array([c[1:] for _, c in conditions], dtype=np.float64).reshape(
             -1, 2
         )
+        # one frame, so that the compiled kernel is loaded now, not at a stream's first frame
+        self._lengths_and_arms(np.zeros(multibody.nq))
 
     def structure(self) -> npt.NDArray[np.bool_]:
         """(M, n) true where a moment arm can be nonzero, from the model's structure.
@@ -286,14 +294,24 @@ class MusclePaths:
         joint, and dL/dq_pin is the sum of the wrenches . J_j
         (:func:`kinestream.core.muscles.path_kernels.lengths_and_arms`).
         """
+        lengths, arms, zero = self._lengths_and_arms(np.asarray(q, dtype=np.float64))
+        if zero.any():
+            names = sorted(self.names[m] for m in np.flatnonzero(zero))
+            msg = f'muscles {", ".join(names)}: zero-length path segment'
+            raise ModelError(msg)
+        return lengths, arms
+
+    def _lengths_and_arms(
+        self, q: FloatArray
+    ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+        """:meth:`frame`'s lengths and arms, and the muscles with a zero-length segment."""
         model, data, joints = self.multibody.model, self.data, self._joints
-        q = np.asarray(q, dtype=np.float64)
         q_pin, slopes, _ = self.multibody.terms(q[None, :])
         self.coupling = slopes[0][:, None] * self.multibody.incidence
         pin.computeJointJacobians(model, data, q_pin[0])
         local, slide = self._locations(q)
         rotations, origins = joints.placements(data)
-        lengths, arms, zero = path_kernels.lengths_and_arms(
+        return path_kernels.lengths_and_arms(
             (
                 np.ascontiguousarray(rotations),
                 np.ascontiguousarray(origins),
@@ -307,11 +325,6 @@ class MusclePaths:
             len(self.muscles),
             self.multibody.nq,
         )
-        if zero.any():
-            names = sorted(self.names[m] for m in np.flatnonzero(zero))
-            msg = f'muscles {", ".join(names)}: zero-length path segment'
-            raise ModelError(msg)
-        return lengths, arms
 
 
 CUSTOM_SEGMENTS = {'Pelvis': 'PelvisSacrum', 'Thigh': 'Thigh', 'Shank': 'Shank', 'Foot': 'Foot'}
