@@ -86,13 +86,50 @@ def group_command(parameters_file: Path, nodes: Sequence[GraphNode]) -> list[str
     ]
 
 
+class _Quoted(str):
+    """A string parameter value: single-quoted in YAML, as ``-p`` values are (:func:`ros_value`).
+
+    ROS reads a plain ``y``, ``n``, ``inf`` or ``1e5`` as a bool or a double.
+    """
+
+    __slots__ = ()
+
+
+def _quoted(value: object) -> object:
+    if isinstance(value, str):
+        return _Quoted(value)
+    if isinstance(value, (list, tuple)):
+        return [_quoted(v) for v in value]
+    return value
+
+
+class _ParameterDumper(yaml.SafeDumper):  # type: ignore[misc]  # PyYAML has no stubs here
+    pass
+
+
+_ParameterDumper.add_representer(
+    _Quoted,
+    lambda dumper, value: dumper.represent_scalar('tag:yaml.org,2002:str', value, style="'"),
+)
+
+
+def write_parameters(path: Path, nodes: Sequence[tuple[GraphNode, Mapping[str, object]]]) -> None:
+    """A ROS parameters file (``--params-file``) giving each node its parameters by node name."""
+    parameters = {
+        node.name: {'ros__parameters': {k: _quoted(v) for k, v in values.items()}}
+        for node, values in nodes
+    }
+    with path.open('x') as file:
+        yaml.dump(parameters, file, Dumper=_ParameterDumper, sort_keys=False)
+
+
 class NodeProcesses:
     """The node processes of a graph; a context manager that stops them all on exit."""
 
     def __init__(self, *, discovery_range: str | None = None) -> None:
         self._env = graph_environment(discovery_range)
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
-        self._files = tempfile.TemporaryDirectory(prefix='kinestream-')
+        self._files: tempfile.TemporaryDirectory[str] | None = None
 
     def start(self, process: str, parameters: Mapping[str, object]) -> subprocess.Popen[bytes]:
         """Start node module ``kinestream.nodes.<process>``, known by that name here.
@@ -110,10 +147,10 @@ class NodeProcesses:
         The parameters go to a ROS parameters file, one section per node name
         (:mod:`kinestream.nodes.group`), kept until the processes are stopped.
         """
-        parameters = {node.name: {'ros__parameters': dict(values)} for node, values in nodes}
+        if self._files is None:
+            self._files = tempfile.TemporaryDirectory(prefix='kinestream-')
         path = Path(self._files.name) / f'{name}.yaml'
-        with path.open('x') as file:
-            yaml.safe_dump(parameters, file, sort_keys=False)
+        write_parameters(path, nodes)
         return self._start(name, group_command(path, [node for node, _ in nodes]))
 
     def _start(self, name: str, command: list[str]) -> subprocess.Popen[bytes]:
@@ -185,7 +222,8 @@ class NodeProcesses:
     ) -> None:
         with contextlib.suppress(KeyboardInterrupt):
             self.stop_all()
-        self._files.cleanup()
+        if self._files is not None:
+            self._files.cleanup()
 
 
 def node_processes(parent: int) -> dict[int, str]:
@@ -350,11 +388,6 @@ def _start_graph(
     members: list[tuple[GraphNode, Mapping[str, object]]],
 ) -> str:
     """Start the graph's processes, the streamer last; the one whose end is the graph's."""
-    if args.one_process:
-        processes.start_group(GRAPH, members)
-    else:
-        for node, values in members[:-1]:
-            processes.start(node.process, values)
     if args.dashboard:
         processes.start(DASHBOARD.process, {'port': args.dashboard})
     if args.foxglove:
@@ -362,7 +395,10 @@ def _start_graph(
             FOXGLOVE_BRIDGE.process, {'host': args.foxglove_host, 'port': args.foxglove}
         )
     if args.one_process:
+        processes.start_group(GRAPH, members)
         return GRAPH
+    for node, values in members[:-1]:
+        processes.start(node.process, values)
     streamer, values = members[-1]
     processes.start(streamer.process, values)
     return RECORDER.process if args.record else streamer.process

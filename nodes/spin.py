@@ -13,6 +13,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     from rclpy.node import Node
 
 SPIN_PERIOD = 0.1  # s between looks at ``done``
+DRAIN = 0.5  # s the nodes of one process spin on once one is done, and after their last words
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,18 @@ def _spin(members: list[tuple[NodeRun, Node]], asked: threading.Event) -> None:
     while rclpy.ok() and not asked.is_set() and not any(_done(*m) for m in members):
         spinner.spin_once(timeout_sec=SPIN_PERIOD)
     if rclpy.ok():
+        several = len(members) > 1
+        if several:  # the others take what is on its way (a last status, the last samples)
+            _drain(spinner)
         for run, node in members:
             if run.stopping is not None and (asked.is_set() or not _done(run, node)):
                 run.stopping(node)
+        if several:  # and the last words (a recorder in the process records them)
+            _drain(spinner)
+
+
+def _drain(spinner: Executor) -> None:
+    """Spin :data:`DRAIN` s more, for what the nodes of one process send each other."""
+    deadline = time.monotonic() + DRAIN
+    while rclpy.ok() and time.monotonic() < deadline:
+        spinner.spin_once(timeout_sec=DRAIN / 10)

@@ -16,10 +16,11 @@ last file's last one is the recording's metadata.yaml.
 Split files never go back in log time: messages may come out of log-time
 order (from topics that lag each other), so a file that is full stays open
 for those older than the first log time its successor takes (one past its
-latest), until every topic of the bag has reached that time; the successor is
-opened by the first message it takes. At most :data:`MAX_OPEN_FILES` files
-are open: a topic may lag the others by that many files less one (the
-oldest is finished when one more is due). A message older still, its own
+latest), until every topic of the bag has reached that time (a topic whose
+latest message is in a finished file has stopped: it is not waited for);
+the successor is opened by the first message it takes. At most
+:data:`MAX_OPEN_FILES` files are open: a topic may lag the others by that
+many files less one (the oldest is finished when one more is due). A message older still, its own
 file finished (a topic whose times went back, as a looping replay's, or
 lagged beyond that), is logged at the earliest time still open, its own
 time kept as its publish time.
@@ -83,8 +84,9 @@ class _OpenFile:
     """One MCAP file being written: its writer, statistics, schema and channel ids."""
 
     def __init__(
-        self, path: Path, name: str, *, chunk_size: int, compression: CompressionType
+        self, path: Path, name: str, *, index: int, chunk_size: int, compression: CompressionType
     ) -> None:
+        self.index = index  # its place among the recording's files
         self.stream = _FlushedFile(path / name)
         self.writer = Writer(
             cast('IO[bytes]', self.stream), chunk_size=chunk_size, compression=compression
@@ -170,6 +172,7 @@ class BagWriter:
         self._files: list[FileStats] = []
         self._open: list[_OpenFile] = []  # oldest first, the current file last
         self._floor = 0  # log times below this go to a finished file
+        self._latest_file: dict[str, int] = {}  # the file of each topic's latest message
         self._closed = False
 
     @property
@@ -205,6 +208,7 @@ class BagWriter:
         publish_time = log_time if publish_time is None else publish_time
         file = self._file_for(log_time)
         file.write(topic, data, max(log_time, self._floor), publish_time)
+        self._latest_file[topic] = max(self._latest_file.get(topic, 0), file.index)
         self._passed(file, topic)
 
     def flush(self) -> None:
@@ -251,15 +255,20 @@ class BagWriter:
         return last
 
     def _passed(self, file: _OpenFile, topic: str) -> None:
-        """``file`` took ``topic`` past the end of every file before it: finish those all have.
-
-        Every topic of the bag, not only those a file holds: one that lags may
-        not have reached the file at all yet.
-        """
+        """``file`` took ``topic`` past the end of every file before it: finish those all have."""
         for previous in self._open[: self._open.index(file)]:
             previous.passed.add(topic)
-        while len(self._open) > 1 and self._open[0].passed >= self._topics.keys():
+        while len(self._open) > 1 and self._open[0].passed >= self._awaited(self._open[0]):
             self._finish(self._open[0])
+
+    def _awaited(self, file: _OpenFile) -> set[str]:
+        """The topics ``file`` waits for before it is finished.
+
+        Every topic of the bag, not only those it holds: one that lags may not
+        have reached it yet, nor sent its first message; but not one whose
+        latest message is in a file finished already (it stopped).
+        """
+        return {t for t in self._topics if self._latest_file.get(t, file.index) >= file.index}
 
     def _finish(self, file: _OpenFile) -> None:
         assert file.before is not None  # only a file with a successor is finished early
@@ -278,7 +287,11 @@ class BagWriter:
                 raise BagError(msg) from err
         name = f'{self.path.name}_{len(self._files)}.mcap'
         file = _OpenFile(
-            self.path, name, chunk_size=self._chunk_size, compression=self._compression
+            self.path,
+            name,
+            index=len(self._files),
+            chunk_size=self._chunk_size,
+            compression=self._compression,
         )
         for topic in self._topics.values():
             file.register(topic)

@@ -129,5 +129,8 @@ def damped_step(
     for i in range(index.shape[0]):
         sub[i, i] = sub[i, i] * (1.0 + damping) + floor
     step = np.zeros(gradient.shape[0])
+    if not (np.isfinite(sub).all() and np.isfinite(gradient).all()):
+        step[index] = np.nan  # as LAPACK gives it: the caller's trial is then refused
+        return step
     step[index] = np.linalg.solve(sub, -gradient[index])
     return step

@@ -151,7 +151,7 @@ class SimmSpline:
 
     def all(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Value, first and second derivative at every x, from one search of the knots."""
-        if np.size(x) == 1:  # one frame (streaming): plain floats are many times faster
+        if np.size(x) == 1:  # one frame (streaming): the compiled evaluation of one point
             f, d1, d2 = self.one(float(np.asarray(x).reshape(-1)[0]))
             shape = np.shape(x)
             return np.full(shape, f), np.full(shape, d1), np.full(shape, d2)
@@ -229,7 +229,15 @@ class FunctionBank:
             ]
             return np.stack(scaled) if scaled else np.zeros((0, width))
 
-        self._table = (*(row(r) for r in range(5)), np.array([len(f.x) for _, f in splines]))
+        counts = np.array([len(f.x) for _, f in splines], dtype=np.intp)
+        self._table: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, IntArray] = (
+            row(0),
+            row(1),
+            row(2),
+            row(3),
+            row(4),
+            counts,
+        )
         self._slopes = np.array(
             [scale * f.slope if isinstance(f, Linear) else 0.0 for scale, f in unscaled]
         )

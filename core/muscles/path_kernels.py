@@ -104,7 +104,8 @@ def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters on
 
     A point p on a joint moves at v_O + w x p, so pull . v_p = [pull, p x pull] . J v;
     a sliding point also moves on its body, along its body's axis. A muscle
-    with a zero-length segment (True in the third result) has no arms.
+    with a zero-length segment (True in the third result) leaves that segment
+    out of its length and arms: the caller refuses it.
     """
     rotations, _, joint_of, rotation_in_joint, _ = frames
     local, chosen, muscle_of = path

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from typing import TYPE_CHECKING
 
+from kinestream.core.graph import RECORDER
+from kinestream.launch.processes import write_parameters
 from kinestream.nodes.group import main
 
 if TYPE_CHECKING:
@@ -46,4 +48,25 @@ def test_group_node_with_a_bad_parameter_is_named(tmp_path: Path) -> None:
     )
     assert result.returncode == 1
     assert f'recorder: parameter output: {tmp_path} exists already' in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_group_string_parameters_stay_strings(tmp_path: Path) -> None:
+    # 'n' and 'y' are booleans to ROS unless quoted: the file quotes every string as -p does
+    (tmp_path / 'n').mkdir()
+    parameters = tmp_path / 'parameters.yaml'
+    write_parameters(parameters, [(RECORDER, {'output': 'n', 'topics': ['y', 'z']})])
+    result = subprocess.run(
+        [
+            *(sys.executable, '-m', 'kinestream.nodes.group', 'recorder'),
+            *('--ros-args', '--params-file', str(parameters)),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 1
+    assert 'recorder: parameter output: n exists already' in result.stderr
     assert 'Traceback' not in result.stderr

@@ -38,6 +38,7 @@ class Decoded(NamedTuple):
     ros_msg: object
 
 
+MCAP_MAGIC = b'\x89MCAP0\r\n'  # the last bytes of a finished MCAP file
 QOS = {
     'history': 'keep_last',
     'depth': 100,
@@ -302,6 +303,23 @@ def test_bag_split_topic_lagging_beyond_the_open_files_goes_forward(
     assert moved
     assert all(log_time > stamp for log_time, stamp in moved)
     assert len(moved) < len(stamped) // 4
+
+
+def test_bag_split_topic_that_stopped_holds_no_file_open(tmp_path: Path, capture) -> None:
+    # the analogs send one message and stop: the files the markers fill are finished as they go
+    bag = tmp_path / 'bag'
+    stamps = [to_ns(t) for t in capture.frame_times]
+    with BagWriter(bag, max_file_duration=100_000_000) as writer:
+        writer.add_topic(TopicInfo('/mocap/markers', MARKER_FRAME, (QOS,)))
+        writer.add_topic(TopicInfo('/mocap/analogs', ANALOG_FRAME, (QOS,)))
+        writer.write('/mocap/analogs', analog_frame(capture, 0, 'lab'), log_time=stamps[0])
+        for i in range(capture.n_frames):
+            writer.write('/mocap/markers', marker_frame(capture, i, 'lab'), log_time=stamps[i])
+        files = sorted(bag.glob('*.mcap'), key=lambda f: int(f.stem.rsplit('_', 1)[1]))
+        assert len(files) > MAX_OPEN_FILES
+        # a finished MCAP file ends with the magic bytes; at most the newest two are still open
+        finished = [file.read_bytes().endswith(MCAP_MAGIC) for file in files]
+    assert all(finished[:-2]), finished
 
 
 def test_bag_split_message_older_than_a_finished_file_keeps_its_time_as_publish_time(
