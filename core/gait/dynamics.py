@@ -69,7 +69,7 @@ def inverse_dynamics(
     """
     model = multibody.model
     data = model.createData() if data is None else data
-    q_pin, v_pin, a_pin = multibody.expand(q, u, udot)
+    q_pin, v_pin, a_pin, slopes = multibody.expand_with_slopes(q, u, udot)
     for load in loads:
         if load.body not in multibody.body_frames:
             known = ', '.join(multibody.body_frames)
@@ -97,4 +97,4 @@ def inverse_dynamics(
             oMi = data.oMi[frame.parentJoint]
             fext[frame.parentJoint] += oMi.actInv(pin.Force(wrench[i]))
         tau_pin[i] = pin.rnea(model, data, q_pin[i], v_pin[i], a_pin[i], fext)
-    return multibody.generalized(q, tau_pin)
+    return multibody.generalized(q, tau_pin, slopes=slopes)

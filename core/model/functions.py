@@ -261,6 +261,10 @@ class FunctionBank:
 
     def __call__(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """f, f' and f'' (E,) each of the functions, function e at x[e] (E,)."""
+        if self._splines.size == self.size:  # splines only (paths, couplings): one call
+            at = np.ascontiguousarray(x, dtype=np.float64)
+            out = spline_kernels.simm_values(at, *self._table)
+            return out[:, 0], out[:, 1], out[:, 2]
         value = self._slopes * x + self._intercepts  # the lines and constants; 0 elsewhere
         first = self._slopes.copy()
         second = np.zeros(self.size)

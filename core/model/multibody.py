@@ -87,12 +87,19 @@ class Multibody:
         self, q: FloatArray, u: FloatArray | None = None, udot: FloatArray | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Pinocchio q, v, a of (F, n) coordinates, speeds and accelerations; each (F, nv)."""
+        q_pin, v_pin, a_pin, _ = self.expand_with_slopes(q, u, udot)
+        return q_pin, v_pin, a_pin
+
+    def expand_with_slopes(
+        self, q: FloatArray, u: FloatArray | None = None, udot: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:meth:`expand`'s q, v, a, and the slopes (F, nv) :meth:`generalized` takes."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         u = np.zeros_like(q) if u is None else np.atleast_2d(u)
         udot = np.zeros_like(q) if udot is None else np.atleast_2d(udot)
         xd, xdd = u[:, self.drivers], udot[:, self.drivers]
         q_pin, slopes, curvatures = self.terms(q)
-        return q_pin, slopes * xd, curvatures * xd**2 + slopes * xdd
+        return q_pin, slopes * xd, curvatures * xd**2 + slopes * xdd, slopes
 
     def terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(F, nv) Pinocchio configuration f_k(q), and the first and second derivatives of f_k."""
@@ -129,9 +136,16 @@ class Multibody:
         pin.framesForwardKinematics(self.model, data, q_pin[0])
         return {b: np.array(data.oMf[self.body_frames[b]].translation) for b in bodies}
 
-    def generalized(self, q: FloatArray, tau_pin: FloatArray) -> FloatArray:
-        """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work."""
-        weighted = np.atleast_2d(tau_pin) * self.coupling(q)
+    def generalized(
+        self, q: FloatArray, tau_pin: FloatArray, *, slopes: FloatArray | None = None
+    ) -> FloatArray:
+        """(F, n) forces on the coordinates from (F, nv) Pinocchio ones, by virtual work.
+
+        ``slopes``: :meth:`coupling` at q when the caller has it already
+        (:meth:`expand_with_slopes`).
+        """
+        coupling = self.coupling(q) if slopes is None else slopes
+        weighted = np.atleast_2d(tau_pin) * coupling
         return np.asarray(weighted @ self.incidence, dtype=np.float64)
 
 

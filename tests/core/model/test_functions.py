@@ -96,8 +96,13 @@ def test_functions_bank_equals_each_function_alone() -> None:
         Polynomial((1.0, -2.0, 0.5)),
         PiecewiseLinear((0.0, 1.0, 2.0), (0.0, 2.0, 1.0)),
     ]
-    bank = FunctionBank(functions)
     rng = np.random.default_rng(0)
+    for bank_of in (functions, functions[:4]):  # mixed, and splines only (one compiled call)
+        check_bank(bank_of, rng)
+
+
+def check_bank(functions: list, rng: np.random.Generator) -> None:
+    bank = FunctionBank(functions)
     for x in rng.uniform(-3.0, 3.0, (25, len(functions))):
         # two points each: the splines' vectorised numpy path, not the compiled one
         expected = np.array(
