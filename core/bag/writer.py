@@ -20,10 +20,10 @@ latest), until every topic of the bag has reached that time (a topic whose
 latest message is in a finished file has stopped: it is not waited for);
 the successor is opened by the first message it takes. At most
 :data:`MAX_OPEN_FILES` files are open: a topic may lag the others by that
-many files less one (the oldest is finished when one more is due). A message older still, its own
-file finished (a topic whose times went back, as a looping replay's, or
-lagged beyond that), is logged at the earliest time still open, its own
-time kept as its publish time.
+many files less one (the oldest is finished when one more is due). A
+message older still, its own file finished (a topic whose times went back,
+as a looping replay's, or lagged beyond that), is logged at the earliest
+time still open, its own time kept as its publish time.
 """
 
 from __future__ import annotations

@@ -315,7 +315,6 @@ class InverseKinematics:
         self.joints = JointFrames(self.model, joints)
         self.joint_of = np.array([joints.index(j) for j in parents], dtype=np.intp)
         self.offsets = np.stack([self.model.frames[f].placement.translation for f in self.frames])
-        self._drivers = np.asarray(self.multibody.drivers, dtype=np.intp)
 
     def set_locations(self, locations: FloatArray) -> None:
         """Move the matched markers to (M, 3) locations in their bodies, m."""
@@ -369,7 +368,7 @@ class InverseKinematics:
                 self.joints.masks,
                 self.joint_of,
                 positions,
-                self._drivers,
+                self.multibody.drivers,
                 slopes[0],
                 rows,
                 sqrt_w,

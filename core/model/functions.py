@@ -185,21 +185,6 @@ def value_and_derivatives(
     return function(x), function(x, 1), function(x, 2)
 
 
-def scalar_value_and_derivatives(function: Function, x: float) -> tuple[float, float, float]:
-    """f, f' and f'' at one x, as floats."""
-    if isinstance(function, Multiplier):
-        f, d1, d2 = scalar_value_and_derivatives(function.function, x)
-        return function.scale * f, function.scale * d1, function.scale * d2
-    if isinstance(function, SimmSpline):
-        return function.one(x)
-    if isinstance(function, Linear):  # a sign or a ratio: most couplings
-        return function.slope * x + function.intercept, function.slope, 0.0
-    if isinstance(function, Constant):
-        return function.value, 0.0, 0.0
-    values = value_and_derivatives(function, np.array([x]))
-    return float(values[0][0]), float(values[1][0]), float(values[2][0])
-
-
 class FunctionBank:
     """Functions of one variable, evaluated together, each at its own x.
 
@@ -272,8 +257,8 @@ class FunctionBank:
             out = spline_kernels.simm_values(x[self._splines], *self._table)
             value[self._splines], first[self._splines], second[self._splines] = out.T
         for e, scale, function in self._others:
-            f, d1, d2 = scalar_value_and_derivatives(function, float(x[e]))
-            value[e], first[e], second[e] = scale * f, scale * d1, scale * d2
+            f, d1, d2 = value_and_derivatives(function, x[e : e + 1])
+            value[e], first[e], second[e] = scale * f[0], scale * d1[0], scale * d2[0]
         return value, first, second
 
 

@@ -214,17 +214,6 @@ class JointFrames:
         rotations = rotations[joint_of]
         return rotations, np.einsum('pij,pj->pi', rotations, in_joint) + origins[joint_of]
 
-    def point_jacobians(
-        self, data: pin.Data, joint_of: IntArray, positions: FloatArray
-    ) -> FloatArray:
-        """(P, 3, nv) Jacobians of ground-frame point positions (P, 3) fixed on the joints.
-
-        Each joint's Jacobian gives the velocity of a point p on it as v_O + w x p.
-        """
-        linear, angular = data.J[None, :3], data.J[None, 3:]  # (1, 3, nv), every dof
-        moved = linear - cross(positions[:, :, None], angular)  # (P, 3, nv)
-        return np.asarray(moved * self.masks[joint_of][:, None, :])
-
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """The cross product along axis 1 (shapes (P, 3, ...)); np.cross is slow on small arrays."""

@@ -213,7 +213,6 @@ class MusclePaths:
         joints = sorted({f.parentJoint for f in frames})
         self._joints = JointFrames(model, joints)
         self._joint_of = np.array([joints.index(f.parentJoint) for f in frames], dtype=np.intp)
-        self._drivers = np.asarray(multibody.drivers, dtype=np.intp)
         # body frame in its joint frame
         self._rotation_in_joint = np.stack([f.placement.rotation for f in frames])
         self._translation_in_joint = np.stack([f.placement.translation for f in frames])
@@ -320,7 +319,7 @@ class MusclePaths:
                 self._translation_in_joint,
             ),
             (local, np.flatnonzero(self.active(q)), self._muscle_of),
-            (np.ascontiguousarray(data.J), joints.masks, self._drivers, slopes[0]),
+            (np.ascontiguousarray(data.J), joints.masks, self.multibody.drivers, slopes[0]),
             (*self._slides, slide),
             len(self.muscles),
             self.multibody.nq,
