@@ -370,6 +370,14 @@ class Graph:
                 entries.append(f'{topic.name}={",".join(takers)}')
         return entries
 
+    def wait_graph(self) -> list[str]:
+        """``topic=node,...``: the :meth:`wait_nodes` of every node but the streamer.
+
+        What the streamer waits for besides its own takers, so that the stream
+        begins once every node of the graph has started (subscribed to its inputs).
+        """
+        return [entry for node in self.nodes for entry in self.wait_nodes(node.process)]
+
 
 def gait_graph(*, coordinates: bool, window: int, muscles: bool, emg: bool) -> Graph:
     """The gait pipeline: a replay, inverse kinematics and dynamics, skeleton, muscles, EMG.

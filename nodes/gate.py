@@ -12,7 +12,10 @@ them in one of two ways, its messages queued in order meanwhile:
   subscribers and each other one at least one, whoever they are.
 
 After ``wait_timeout`` s they go out anyway, with a warning. The streaming
-nodes (:mod:`kinestream.nodes.streamer`) wait the same ways before their first step.
+nodes (:mod:`kinestream.nodes.streamer`) wait the same ways before their first step,
+and also for the graph downstream (``wait_graph``, the same entries on the
+topics the other nodes hold: :func:`unsubscribed`), so that no node is still
+starting when the stream begins.
 """
 
 from __future__ import annotations
@@ -31,13 +34,17 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
     from rclpy.publisher import Publisher
+    from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 POLL_PERIOD = 0.02  # s
 WAIT_NODES = 'wait_nodes'
+WAIT_GRAPH = 'wait_graph'
 
 
-def parse_wait_nodes(node: Node, entries: Sequence[str]) -> dict[str, tuple[str, ...]]:
-    """``['topic=a,b', ...]`` as {fully qualified topic: node names}.
+def parse_wait_nodes(
+    node: Node, entries: Sequence[str], *, parameter: str = WAIT_NODES
+) -> dict[str, tuple[str, ...]]:
+    """``['topic=a,b', ...]`` (parameter ``parameter``) as {fully qualified topic: node names}.
 
     Raises:
         KinestreamError: an entry is not ``topic=node,...``.
@@ -48,7 +55,7 @@ def parse_wait_nodes(node: Node, entries: Sequence[str]) -> dict[str, tuple[str,
         topic, sep, names = entry.partition('=')
         nodes = tuple(n.strip() for n in names.split(',') if n.strip())
         if not sep or not topic.strip() or not nodes:
-            msg = f'parameter {WAIT_NODES}: {entry!r}, expected topic=node[,node...]'
+            msg = f'parameter {parameter}: {entry!r}, expected topic=node[,node...]'
             raise KinestreamError(msg)
         waited[node.resolve_topic_name(topic.strip())] = nodes
     return waited
@@ -79,13 +86,31 @@ def absent_subscribers(node: Node, publisher: Publisher[Any], names: Sequence[st
             and qos_check_compatible(own[0].qos_profile, e.qos_profile)[0] != QoSCompatibility.ERROR
         )
     ]
-    present = {e.node_name for e in endpoints} | {
-        f'{e.node_namespace.rstrip("/")}/{e.node_name}' for e in endpoints
-    }
-    absent = [name for name in names if name not in present]
+    absent = [name for name in names if name not in _names(endpoints)]
     if not absent and publisher.get_subscription_count() < len(endpoints):
         absent.append('(matching)')
     return absent
+
+
+def unsubscribed(node: Node, waited: Mapping[str, Sequence[str]]) -> list[str]:
+    """``topic: node`` for each node of ``waited`` not subscribed to its topic, whoever publishes.
+
+    The graph downstream of a streamer: a node subscribes once it has loaded
+    its model, so these are the nodes still starting.
+    """
+    return [
+        f'{topic}: {name}'
+        for topic, names in waited.items()
+        for name in names
+        if name not in _names(node.get_subscriptions_info_by_topic(topic))
+    ]
+
+
+def _names(endpoints: Sequence[TopicEndpointInfo]) -> set[str]:
+    """The nodes of ``endpoints``, by name and by fully qualified name."""
+    return {e.node_name for e in endpoints} | {
+        f'{e.node_namespace.rstrip("/")}/{e.node_name}' for e in endpoints
+    }
 
 
 def published_only(

@@ -82,8 +82,10 @@ class InverseKinematicsNode(Node):
         if self._setup is not None:
             self._setup.coordinate_targets(self._osim)  # a bad task fails here, not on a frame
         self._weights = parse_weights(weights)
-        self.ik: InverseKinematics | None = None
-        self._labels: tuple[str, ...] = ()
+        # built now against the model's own markers, so that the model's errors and the
+        # compiled kernels' loading come before the stream, not at its first frame; built
+        # again against the capture's labels when they differ
+        self.ik = self._inverse_kinematics(tuple(m.name for m in self._osim.markers))
         self._stream: StreamingInverseKinematics | None = None
         self._last_stamp = -np.inf  # the newest marker frame's stamp, s
         self.frames = 0
@@ -102,25 +104,24 @@ class InverseKinematicsNode(Node):
             MarkerFrame, MARKERS.relative, self._on_markers, qos_profile(INPUT)
         )
 
+    def _inverse_kinematics(self, labels: tuple[str, ...]) -> InverseKinematics:
+        self._labels = labels
+        return model_inverse_kinematics(
+            self._osim, labels, setup=self._setup, weights=self._weights, multibody=self.multibody
+        )
+
     def _prepare(self, message: MarkerFrame) -> StreamingInverseKinematics:
         labels = tuple(message.labels)
         if self._stream is None or labels != self._labels:
-            ik = model_inverse_kinematics(
-                self._osim,
-                labels,
-                setup=self._setup,
-                weights=self._weights,
-                multibody=self.multibody,
-            )
-            self.ik = ik
-            self._labels = labels
-            for name in ik.missing:
+            if labels != self._labels:
+                self.ik = self._inverse_kinematics(labels)
+            for name in self.ik.missing:
                 self.get_logger().warning(f'model marker {name} is not in mocap/markers; ignored')
-            for name in ik.unknown:
+            for name in self.ik.unknown:
                 self.get_logger().warning(
                     f'{MARKERS.relative} label {name} is not a model marker; ignored'
                 )
-            self._stream = StreamingInverseKinematics(ik, message.rate, window=self._window)
+            self._stream = StreamingInverseKinematics(self.ik, message.rate, window=self._window)
         return self._stream
 
     def _on_markers(self, message: MarkerFrame) -> None:

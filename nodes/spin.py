@@ -119,6 +119,17 @@ def _spin(members: list[tuple[NodeRun, Node]], asked: threading.Event) -> None:
     spinner = members[0][0].executor() if len(members) == 1 else EventsExecutor()
     for _, node in members:
         spinner.add_node(node)
+    try:
+        _spin_until_asked(spinner, members, asked)
+    finally:
+        # before the nodes are destroyed: a node destroyed while an executor still holds it
+        # may never be (seen: an EMG node spinning in destroy_node after its launcher ended)
+        spinner.shutdown()
+
+
+def _spin_until_asked(
+    spinner: Executor, members: list[tuple[NodeRun, Node]], asked: threading.Event
+) -> None:
     while rclpy.ok() and not asked.is_set() and not any(_done(*m) for m in members):
         spinner.spin_once(timeout_sec=SPIN_PERIOD)
     if rclpy.ok():

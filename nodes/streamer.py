@@ -37,7 +37,14 @@ from std_srvs.srv import Trigger
 
 from kinestream.core.capture.timeline import Schedule, sec_nanosec
 from kinestream.core.graph import STATUS
-from kinestream.nodes.gate import WAIT_NODES, parse_wait_nodes, published_only, unready
+from kinestream.nodes.gate import (
+    WAIT_GRAPH,
+    WAIT_NODES,
+    parse_wait_nodes,
+    published_only,
+    unready,
+    unsubscribed,
+)
 from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.spin import NodeRun
 from kinestream_msgs.msg import ReplayStatus
@@ -80,6 +87,10 @@ class StreamOptions:
         wait_nodes: ``topic=node,...``: before the first step, wait until those
             nodes of the graph, by name, have subscribed to the topic, whoever
             else has (:func:`kinestream.nodes.gate.absent_subscribers`).
+        wait_graph: ``topic=node,...`` on the topics of the graph downstream:
+            before the first step, wait until those nodes have subscribed to
+            them (:func:`kinestream.nodes.gate.unsubscribed`): no node of the
+            graph is still starting when the stream begins.
         wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
 
     """
@@ -93,6 +104,7 @@ class StreamOptions:
     wait_for_subscribers: int = 0
     wait_topics: tuple[str, ...] = ()
     wait_nodes: tuple[str, ...] = ()
+    wait_graph: tuple[str, ...] = ()
     wait_timeout: float = 30.0
 
 
@@ -145,6 +157,7 @@ class Streamer:
         self._waited_nodes = published_only(
             node, parse_wait_nodes(node, options.wait_nodes), self._publishers
         )
+        self._downstream = parse_wait_nodes(node, options.wait_graph, parameter=WAIT_GRAPH)
         self._topics = [p.topic_name for p in self._publishers]
         self._counts = dict.fromkeys(self._topics, 0)
         self._unacked = dict.fromkeys(self._topics, 0)
@@ -260,7 +273,12 @@ class Streamer:
 
     def _wait_for_subscribers(self) -> None:
         wanted = self._options.wait_for_subscribers
-        if wanted <= 0 and not any(self._wait_topics.values()) and not self._waited_nodes:
+        if (
+            wanted <= 0
+            and not any(self._wait_topics.values())
+            and not self._waited_nodes
+            and not self._downstream
+        ):
             return
         deadline = time.monotonic() + self._options.wait_timeout
         with self._wake:
@@ -272,6 +290,7 @@ class Streamer:
                     and p.get_subscription_count() < self._wait_topics.get(p.topic_name, wanted)
                 ]
                 missing += unready(self._node, self._publishers, self._waited_nodes)
+                missing += unsubscribed(self._node, self._downstream)
                 if not missing:
                     return
                 if time.monotonic() >= deadline:
@@ -392,6 +411,9 @@ class StreamingNode(Node):
             ),
             wait_nodes=tuple(
                 self.declare_parameter(WAIT_NODES, Parameter.Type.STRING_ARRAY).value or ()
+            ),
+            wait_graph=tuple(
+                self.declare_parameter(WAIT_GRAPH, Parameter.Type.STRING_ARRAY).value or ()
             ),
             wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )

@@ -232,6 +232,20 @@ def test_gait_graph_wait_nodes_name_the_takers() -> None:
     ]
 
 
+def test_gait_graph_wait_graph_is_every_node_but_the_streamers_wait() -> None:
+    recorded = gait_graph(coordinates=False, window=9, muscles=True, emg=False).with_recorder()
+    # the topics the other nodes hold, in the graph's order of nodes; none of the replay's
+    assert recorded.wait_graph() == [
+        '/dynamics/joint_torques=muscle_forces,recorder',
+        '/dynamics/residuals=recorder',
+        '/diagnostics=recorder',
+        '/kinematics/skeleton=recorder',
+        '/muscles/forces=recorder',
+        '/kinematics/joint_states=recorder,skeleton',
+        '/kinematics/joint_kinematics=inverse_dynamics,muscle_forces,recorder',
+    ]
+
+
 def test_ride_graph_as_launched() -> None:
     graph = ride_graph()
     assert graph.status.name == '/ride/replay_status'

@@ -130,3 +130,25 @@ def test_inverse_kinematics_node_refuses_a_bad_setup(
                 Parameter('ik_setup', value=str(bad)),
             ],
         )
+
+
+def test_inverse_kinematics_node_refuses_a_negative_weight_before_any_frame(
+    ros_context, data: Path
+) -> None:
+    """Its inverse kinematics is built with the node (the model's own markers), not at a frame."""
+    model = data / 'opensim' / 'gait2392_id' / 'OutputReference' / 'subject01_simbody.osim'
+    with pytest.raises(ModelError, match=r"marker weights must be >= 0: \{'R.ASIS': -1.0\}"):
+        InverseKinematicsNode(
+            context=ros_context,
+            parameter_overrides=[
+                Parameter('model', value=str(model)),
+                Parameter('weights', value=['R.ASIS=-1']),
+            ],
+        )
+    node = InverseKinematicsNode(
+        context=ros_context, parameter_overrides=[Parameter('model', value=str(model))]
+    )
+    try:
+        assert node.ik.used == tuple(m.name for m in read_osim(model).markers)
+    finally:
+        node.destroy_node()

@@ -11,10 +11,12 @@ from conftest import Spinner, wait_for
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from kinestream.core.graph import STATUS
 from kinestream.launch.processes import NodeProcesses
+from kinestream.nodes.gate import unsubscribed
 from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.replay import CaptureReplay
 from kinestream_msgs.msg import MarkerFrame, ReplayStatus
@@ -191,3 +193,35 @@ def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
         node.destroy_node()
     assert frames == [*range(20, 25)] * 3
     assert statuses[-1].loops_completed == 2
+
+
+def test_replay_waits_for_the_graph_downstream(ros_context, data: Path) -> None:
+    """No frame goes out while a node downstream (``wait_graph``) has not subscribed yet."""
+    torques = '/dynamics/joint_torques'
+    replay = short_replay(
+        ros_context, data, first_frame=20, last_frame=24, wait_graph=[f'{torques}=late_node']
+    )
+    node, frames, _ = frame_listener(ros_context, 'downstream_test')
+    spinner = Spinner(ros_context, [replay, node])
+    late = Node('late_node', context=ros_context)
+    try:
+        wait_for(
+            lambda: replay.count_subscribers('/mocap/markers') >= 1,
+            TIMEOUT,
+            'the markers subscriber',
+        )
+        # without wait_graph the stream would begin now; for a second it does not
+        quiet_until = time.monotonic() + 1.0
+        while time.monotonic() < quiet_until:
+            assert frames == []
+            assert unsubscribed(replay, {torques: ('late_node',)}) == [f'{torques}: late_node']
+            time.sleep(0.05)
+        late.create_subscription(JointState, torques, lambda _: None, 10)
+        spinner.add(late)
+        wait_for(lambda: len(frames) == 5, TIMEOUT, 'every frame once the late node subscribed')
+    finally:
+        spinner.stop()
+        replay.destroy_node()
+        node.destroy_node()
+        late.destroy_node()
+    assert frames == [*range(20, 25)]
