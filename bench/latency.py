@@ -15,7 +15,7 @@ torques -> forces, and markers -> forces) as median, p99 and max, ms; frames
 dropped (outputs missing of each complete pass); whether the latency grows
 (median of the first and of the last fifth of the run); the muscle node's
 own solve time; and what the machine had to spare (idle share of its cores
-over the run, and each node process's CPU). Each graph runs twice: as node
+over the run, each node process's CPU, and the watch's own). Each graph runs twice: as node
 processes, and all in one process (``--one-process``: one executor, the
 messages never leave the process, the computations share one core). Target
 at 200 Hz on two cores: no frame dropped, p99 beyond the lag <= 10 ms, not
@@ -42,7 +42,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from kinestream.core import graph
-from kinestream.core.capture.timeline import stamp_seconds, to_ns
+from kinestream.core.bag.topics import header_stamp_ns
 from kinestream.launch.processes import node_processes
 from kinestream.nodes.network import network_environment
 from kinestream.nodes.qos_profiles import qos_profile
@@ -136,36 +136,49 @@ class Arrivals:
 
 
 class Watch(Node):
-    """The outside subscriber: notes the arrival of every frame of the four topics."""
+    """The outside subscriber: notes the arrival of every frame of the four topics.
+
+    The markers, kinematics and torques are taken serialized, their stamps
+    read off the header (:func:`kinestream.core.bag.topics.header_stamp_ns`),
+    so that the watch costs the two cores it shares with the graph as little
+    as it can; the muscle forces are decoded for their solve time.
+    """
 
     def __init__(self, context: Context, arrivals: Arrivals) -> None:
         super().__init__('latency_watch', context=context)
         self.arrivals = arrivals
 
         def noted(topic: str):  # noqa: ANN202 - a subscription callback
-            return lambda message: arrivals.output(topic, to_ns(stamp_seconds(message.header)))
+            return lambda data: arrivals.output(topic, header_stamp_ns(data))
 
         self.create_subscription(
             MarkerFrame,
             graph.MARKERS.name,
-            lambda m: arrivals.marker(to_ns(stamp_seconds(m.header))),
+            lambda data: arrivals.marker(header_stamp_ns(data)),
             qos_profile(graph.MARKERS.qos),
+            raw=True,
         )
         self.create_subscription(
             JointKinematics,
             graph.KINEMATICS.name,
             noted('kinematics'),
             qos_profile(graph.KINEMATICS.qos),
+            raw=True,
         )
         self.create_subscription(
-            JointState, graph.TORQUES.name, noted('torques'), qos_profile(graph.TORQUES.qos)
+            JointState,
+            graph.TORQUES.name,
+            noted('torques'),
+            qos_profile(graph.TORQUES.qos),
+            raw=True,
         )
         self.create_subscription(
             MuscleForces, graph.MUSCLES.name, self._forces, qos_profile(graph.MUSCLES.qos)
         )
 
     def _forces(self, message: MuscleForces) -> None:
-        self.arrivals.output('forces', to_ns(stamp_seconds(message.header)))
+        stamp = message.header.stamp
+        self.arrivals.output('forces', stamp.sec * 1_000_000_000 + stamp.nanosec)
         self.arrivals.solve.append(message.solve_time)
 
 
@@ -282,6 +295,7 @@ def run(trial: Trial, seconds: float, context: Context) -> bool:
             time.sleep(0.1)
         nodes = node_processes(launch.pid)
         cpu = {pid: cpu_seconds(pid) for pid in nodes}
+        watched = cpu_seconds(os.getpid())
         idle, begun = idle_seconds(), time.monotonic()
         while launch.poll() is None and time.monotonic() < begun + seconds:
             time.sleep(0.2)
@@ -290,6 +304,7 @@ def run(trial: Trial, seconds: float, context: Context) -> bool:
         used = {
             nodes[pid].rsplit('.', 1)[-1]: (cpu_seconds(pid) - cpu[pid]) / span for pid in nodes
         }
+        watch_share = (cpu_seconds(os.getpid()) - watched) / span
     finally:
         launch.send_signal(signal.SIGINT)
         _, stderr = launch.communicate(timeout=60)
@@ -302,7 +317,10 @@ def run(trial: Trial, seconds: float, context: Context) -> bool:
         raise RuntimeError(msg)
     cores = os.cpu_count() or 1
     busy = ', '.join(f'{name} {share:.0%}' for name, share in sorted(used.items()))
-    text = f'{spare:.2f} of {cores} cores idle over {span:.0f} s; node CPU (of one core): {busy}'
+    text = (
+        f'{spare:.2f} of {cores} cores idle over {span:.0f} s; node CPU (of one core): {busy}; '
+        f'the watch {watch_share:.0%}'
+    )
     return report(trial, arrivals, text)
 
 

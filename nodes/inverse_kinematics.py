@@ -82,6 +82,9 @@ class InverseKinematicsNode(Node):
         if self._setup is not None:
             self._setup.coordinate_targets(self._osim)  # a bad task fails here, not on a frame
         self._weights = parse_weights(weights)
+        if not self._osim.markers:
+            msg = f'parameter model: {self._osim.source} has no markers to track'
+            raise KinestreamError(msg)
         # built now against the model's own markers, so that the model's errors and the
         # compiled kernels' loading come before the stream, not at its first frame; built
         # again against the capture's labels when they differ
@@ -105,10 +108,11 @@ class InverseKinematicsNode(Node):
         )
 
     def _inverse_kinematics(self, labels: tuple[str, ...]) -> InverseKinematics:
-        self._labels = labels
-        return model_inverse_kinematics(
+        ik = model_inverse_kinematics(
             self._osim, labels, setup=self._setup, weights=self._weights, multibody=self.multibody
         )
+        self._labels = labels  # once built: a failed build leaves the last one's labels
+        return ik
 
     def _prepare(self, message: MarkerFrame) -> StreamingInverseKinematics:
         labels = tuple(message.labels)

@@ -122,8 +122,7 @@ def _spin(members: list[tuple[NodeRun, Node]], asked: threading.Event) -> None:
     try:
         _spin_until_asked(spinner, members, asked)
     finally:
-        # before the nodes are destroyed: a node destroyed while an executor still holds it
-        # may never be (seen: an EMG node spinning in destroy_node after its launcher ended)
+        # before the nodes are destroyed, also when _spin fails (rclpy's own tests' order)
         spinner.shutdown()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from argparse import Namespace
 from typing import TYPE_CHECKING
 
 from conftest import Spinner, run_script, wait_for
@@ -11,6 +12,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from kinestream.core.bag.reader import bag_info
+from kinestream.core.graph import gait_graph
+from kinestream.launch.processes import graph_members
 from kinestream_msgs.msg import ForcePlateFrame, JointKinematics, MarkerFrame
 
 if TYPE_CHECKING:
@@ -74,3 +77,26 @@ def test_gait_pipeline_with_a_viewer_first_loses_no_frame(
     assert counts['/mocap/markers'] == frames
     assert counts['/kinematics/joint_kinematics'] == counts['/dynamics/joint_torques'] == frames - 8
     assert 'publishing anyway' not in result.stderr
+
+
+def test_graph_members_give_the_streamer_the_graph_downstream(tmp_path: Path) -> None:
+    """The streamer waits for its own takers and, by ``wait_graph``, for every other node's."""
+    graph = gait_graph(coordinates=False, window=9, muscles=True, emg=False)
+    for record in ('', str(tmp_path / 'never-written')):
+        args = Namespace(record=record, max_bag_size=0, rate=1.0, loop=not record)
+        members = graph_members(args, graph=graph, parameters={'file': 'capture.c3d'})
+        streamer, values = members[-1]
+        assert streamer == graph.streamer
+        recorded = graph.with_recorder() if record else graph
+        assert values['wait_nodes'] == recorded.wait_nodes('replay')
+        waits = values['wait_graph']
+        assert '/dynamics/joint_torques=muscle_forces' + (',recorder' if record else '') in waits
+        assert (
+            '/kinematics/joint_kinematics=inverse_dynamics,muscle_forces'
+            + (',recorder' if record else '')
+            in waits
+        )
+        # a node's own wait names the same takers the streamer waits for
+        for node, node_values in members[:-1]:
+            for entry in node_values.get('wait_nodes', []):
+                assert entry in waits, (node.process, entry)

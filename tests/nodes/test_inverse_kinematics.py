@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -13,12 +14,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kinestream.core.capture.c3d import read_c3d
 from kinestream.core.capture.opensim_files import read_trc
-from kinestream.core.errors import ModelError
+from kinestream.core.errors import KinestreamError, ModelError
 from kinestream.core.gait.kinematics import stream_inverse_kinematics
 from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.ik_setup import model_inverse_kinematics, read_ik_setup
 from kinestream.core.model.osim import read_osim
 from kinestream.nodes.inverse_kinematics import InverseKinematicsNode
+from kinestream_msgs.msg import MarkerFrame
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -150,5 +152,25 @@ def test_inverse_kinematics_node_refuses_a_negative_weight_before_any_frame(
     )
     try:
         assert node.ik.used == tuple(m.name for m in read_osim(model).markers)
+        # a capture none of whose labels is a model marker is refused at each of its frames,
+        # never solved with the inverse kinematics built before it
+        frame = MarkerFrame(
+            rate=100.0, labels=['foo', 'bar'], positions=[0.0] * 6, valid=[True, True]
+        )
+        for _ in range(2):
+            with pytest.raises(ModelError, match='no capture label matches'):
+                node._on_markers(frame)  # the subscription's callback
     finally:
         node.destroy_node()
+
+
+def test_inverse_kinematics_node_refuses_a_model_without_markers(
+    ros_context, data: Path, tmp_path: Path
+) -> None:
+    model = data / 'opensim' / 'gait2392_id' / 'OutputReference' / 'subject01_simbody.osim'
+    bare = tmp_path / 'bare.osim'
+    bare.write_text(re.sub(r'<MarkerSet.*?</MarkerSet>', '', model.read_text(), flags=re.DOTALL))
+    with pytest.raises(KinestreamError, match=r'parameter model: .*bare\.osim has no markers'):
+        InverseKinematicsNode(
+            context=ros_context, parameter_overrides=[Parameter('model', value=str(bare))]
+        )
