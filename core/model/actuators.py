@@ -21,7 +21,8 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
-from kinestream.core.model.multibody import JointFrames, cross, moving_coordinates
+from kinestream.core.model import wrench_kernels
+from kinestream.core.model.multibody import JointFrames, moving_coordinates
 from kinestream.core.model.osim import GROUND, XmlReader, parse_xml
 
 if TYPE_CHECKING:
@@ -176,54 +177,57 @@ class ActuatorMap:
             [np.zeros(3) if a.point is None else a.point for a in spatial]
         ).reshape(-1, 3)
         self._point_global = np.array([a.point_is_global for a in spatial], dtype=bool)
+        if self._spatial.size:  # the compiled kernel loaded now, not at a stream's first frame
+            self.matrix(np.zeros(multibody.nq))
 
     def matrix(
         self,
         q: FloatArray,
         *,
         data: pin.Data | None = None,
-        coupling: FloatArray | None = None,
+        slopes: FloatArray | None = None,
     ) -> FloatArray:
         """(n, K) generalized force of each actuator at control 1 (optimal force included).
 
         Args:
             q: (n,) coordinates.
             data: Pinocchio data whose joint placements and Jacobians
-                (``computeJointJacobians``) are already at q, with ``coupling``
-                (nv, n), dq_pin/dq at q, to spare computing them again; the
-                map's own otherwise.
-            coupling: see ``data``.
+                (``computeJointJacobians``) are already at q, with ``slopes``
+                (nv,), dq_pin/dq of each dof at q, to spare computing them
+                again; the map's own otherwise.
+            slopes: see ``data``.
 
         """
         multibody = self.multibody
-        model = multibody.model
         result = np.zeros((multibody.nq, len(self.actuators)))
         result[self._coordinate[:, 1], self._coordinate[:, 0]] = 1.0
         if not self._spatial.size:
             return result * self.optimal_force
-        if data is None or coupling is None:
-            q_pin, slopes, _ = multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
-            coupling = slopes[0][:, None] * multibody.incidence
-            data = self._data
-            pin.computeJointJacobians(model, data, q_pin[0])
+        if data is None or slopes is None:
+            q_pin, terms, _ = multibody.terms(np.asarray(q, dtype=np.float64)[None, :])
+            slopes, data = terms[0], self._data
+            pin.computeJointJacobians(multibody.model, data, q_pin[0])
         rotations, origins = self._joints.placements(data)
-        jacobians = self._joints.jacobians(data)
-        joint = rotations[self._joint_of]
-        # ground frame: body axes, direction, and application point
-        body = joint @ self._body_rotation
-        direction = np.where(
-            self._direction_global[:, None], self._direction, _apply(body, self._direction)
-        )
-        on_body = (
-            _apply(joint, self._body_origin) + origins[self._joint_of] + _apply(body, self._point)
-        )
-        point = np.where(self._point_global[:, None], self._point, on_body)
-        angular = jacobians[self._joint_of, 3:]
-        linear = jacobians[self._joint_of, :3] - cross(point[:, :, None], angular)
-        jacobian = np.where(
-            self._is_point[:, None, None], linear, angular - jacobians[self._other_of, 3:]
-        )
-        result[:, self._spatial] = ((direction[:, None, :] @ jacobian)[:, 0] @ coupling).T
+        result[:, self._spatial] = wrench_kernels.actuator_columns(
+            (
+                np.ascontiguousarray(rotations),
+                np.ascontiguousarray(origins),
+                self._joints.masks,
+                self._joint_of,
+                self._other_of,
+                self._body_rotation,
+                self._body_origin,
+            ),
+            (
+                self._direction,
+                self._direction_global,
+                self._point,
+                self._point_global,
+                self._is_point,
+            ),
+            (np.ascontiguousarray(data.J), multibody.drivers, np.ascontiguousarray(slopes)),
+            multibody.nq,
+        ).T
         return result * self.optimal_force
 
     def structure(self) -> npt.NDArray[np.bool_]:
@@ -237,11 +241,6 @@ class ActuatorMap:
                 bodies = [actuator.body, actuator.other_body]
                 result[moving_coordinates(multibody, bodies), k] = True
         return result
-
-
-def _apply(rotations: FloatArray, vectors: FloatArray) -> FloatArray:
-    """(K, 3) rotations (K, 3, 3) applied to vectors (K, 3)."""
-    return np.asarray((rotations @ vectors[:, :, None])[:, :, 0])
 
 
 def root_residuals(osim: OsimModel) -> tuple[Actuator, ...]:

@@ -164,7 +164,7 @@ def moving_coordinates(multibody: Multibody, bodies: Sequence[str]) -> IntArray:
 
 
 class JointFrames:
-    """A fixed set of Pinocchio joints whose placements and Jacobians are read together.
+    """A fixed set of Pinocchio joints: their placements read together, the dofs that move each.
 
     Args:
         model: the Pinocchio model.
@@ -187,14 +187,6 @@ class JointFrames:
         placements = data.oMi
         oMi = np.array([placements[j].np for j in self.joints])  # (J, 4, 4), homogeneous
         return oMi[:, :3, :3], oMi[:, :3, 3]
-
-    def jacobians(self, data: pin.Data) -> FloatArray:
-        """(J, 6, nv) joint Jacobians, ground axes about the ground origin.
-
-        Needs ``computeJointJacobians``: the columns of ``data.J`` of the dofs
-        that support each joint (what ``getJointJacobian`` in WORLD returns).
-        """
-        return np.asarray(data.J[None, :, :] * self.masks[:, None, :])
 
     def points(
         self, data: pin.Data, joint_of: IntArray, in_joint: FloatArray

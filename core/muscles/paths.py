@@ -208,7 +208,7 @@ class MusclePaths:
         self._index = index
         model = multibody.model
         self.data = model.createData()  # Pinocchio data, at the q of the last frame() call
-        self.coupling = np.zeros((model.nv, multibody.nq))  # dq_pin/dq at that q
+        self.slopes = np.ones(model.nv)  # dq_pin/dq of each dof at that q
         frames = [model.frames[multibody.body_frames[p.body]] for p in points]
         joints = sorted({f.parentJoint for f in frames})
         self._joints = JointFrames(model, joints)
@@ -306,7 +306,7 @@ class MusclePaths:
         """:meth:`frame`'s lengths and arms, and the muscles with a zero-length segment."""
         model, data, joints = self.multibody.model, self.data, self._joints
         q_pin, slopes, _ = self.multibody.terms(q[None, :])
-        self.coupling = slopes[0][:, None] * self.multibody.incidence
+        self.slopes = slopes[0]
         pin.computeJointJacobians(model, data, q_pin[0])
         local, slide = self._locations(q)
         rotations, origins = joints.placements(data)

@@ -121,8 +121,8 @@ class StaticOptimization:
             optimal = self.max_force
         else:
             optimal = self.tendons.capacity(lengths, -(arms @ u))
-        # frame()'s Jacobians and coupling are at q
-        actuators = self.actuators.matrix(q, data=self.paths.data, coupling=self.paths.coupling)
+        # frame()'s Jacobians and slopes are at q
+        actuators = self.actuators.matrix(q, data=self.paths.data, slopes=self.paths.slopes)
         return np.concatenate([arms.T * optimal, actuators], axis=1), optimal
 
     def solve(
