@@ -170,11 +170,12 @@ class ActuatorMap:
         self._body_origin = np.array([f.placement.translation for f in frames]).reshape(-1, 3)
         self._is_point = np.array([a.kind == 'PointActuator' for a in spatial], dtype=bool)
         self._direction = np.array(
-            [np.zeros(3) if a.direction is None else a.direction for a in spatial]
+            [np.zeros(3) if a.direction is None else a.direction for a in spatial],
+            dtype=np.float64,
         ).reshape(-1, 3)
         self._direction_global = np.array([a.is_global for a in spatial], dtype=bool)
         self._point = np.array(
-            [np.zeros(3) if a.point is None else a.point for a in spatial]
+            [np.zeros(3) if a.point is None else a.point for a in spatial], dtype=np.float64
         ).reshape(-1, 3)
         self._point_global = np.array([a.point_is_global for a in spatial], dtype=bool)
         if self._spatial.size:  # the compiled kernel loaded now, not at a stream's first frame

@@ -8,9 +8,10 @@ on the dofs that move the joint). Its generalized force on a coordinate is the
 sum, over the dofs k it drives, of (f . J[:3, k] + m . J[3:, k]) dq_pin_k/dq.
 A force f at a point p is the wrench (f, p x f).
 
-The muscle paths' moment arms (:mod:`kinestream.core.muscles.path_kernels`)
-and the actuators' generalized forces (:class:`kinestream.core.model.actuators.ActuatorMap`)
-are both sums of such wrenches.
+The actuators' generalized forces (:class:`kinestream.core.model.actuators.ActuatorMap`)
+are sums of such wrenches, and so are the muscle paths' moment arms, whose
+kernel (:mod:`kinestream.core.muscles.path_kernels`) writes the same loop out:
+numba's on-disk cache of a kernel follows the kernel's own file only.
 """
 
 from __future__ import annotations

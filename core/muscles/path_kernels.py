@@ -29,8 +29,6 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
-from kinestream.core.model.wrench_kernels import add_wrench
-
 if TYPE_CHECKING:
     import numpy.typing as npt
 
@@ -120,15 +118,24 @@ def lengths_and_arms(  # noqa: PLR0917 - numba compiles positional parameters on
         if fx == 0.0 and fy == 0.0 and fz == 0.0:
             continue
         x, y, z = positions[p, 0], positions[p, 1], positions[p, 2]
-        # the arm is minus the rate of length: the wrench of minus the pull, and its moment
-        # about the ground origin
-        add_wrench(
-            arms[muscle_of[p]],
-            (-fx, -fy, -fz),
-            (z * fy - y * fz, x * fz - z * fx, y * fx - x * fy),
-            masks[joint_of[p]],
-            (jacobian, drivers, slopes),
-        )
+        # the moment of the pull about the ground origin
+        mx, my, mz = y * fz - z * fy, z * fx - x * fz, x * fy - y * fx
+        muscle, joint = muscle_of[p], joint_of[p]
+        # the loop of kinestream.core.model.wrench_kernels.add_wrench, written out here:
+        # numba's on-disk cache of this kernel follows this file only, so a callee of
+        # another file's would stay stale in it when that file changes
+        for k in range(jacobian.shape[1]):
+            if masks[joint, k] == 0.0:
+                continue
+            rate = (
+                fx * jacobian[0, k]
+                + fy * jacobian[1, k]
+                + fz * jacobian[2, k]
+                + mx * jacobian[3, k]
+                + my * jacobian[4, k]
+                + mz * jacobian[5, k]
+            )
+            arms[muscle, drivers[k]] -= rate * slopes[k]
     point, axis, coordinate, slide = slides
     for s in range(point.shape[0]):
         p = point[s]

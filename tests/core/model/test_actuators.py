@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -9,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from kinestream.core.model.actuators import Actuator, ActuatorMap, read_actuators
+from kinestream.core.model.custom import custom_leg_model
 from kinestream.core.model.multibody import build_multibody
 from kinestream.core.model.osim import GROUND, read_osim
 
@@ -18,11 +20,46 @@ if TYPE_CHECKING:
 STEP = 1e-6  # rad or m, the finite differences' step
 
 
-@pytest.fixture(scope='module')
-def so_model(data: Path):
-    folder = data / 'opensim' / 'gait2392_so'
-    osim = read_osim(folder / 'subject01_simbody_adjusted_StaticOp.osim')
-    return build_multibody(osim), folder / 'gait2392_SO_weak_Residual_Actuators.xml'
+def body_frame_actuators(bodies: tuple[str, str, str], coordinate: str) -> list[Actuator]:
+    """A reserve, forces and a torque given in body frames (``bodies``: two legs' and a thigh's)."""
+    shank, other_shank, thigh = bodies
+    return [
+        Actuator('reserve', 'CoordinateActuator', 4.0, -1, 1, coordinate=coordinate),
+        Actuator(
+            'push_in_body',
+            'PointActuator',
+            3.0,
+            -1,
+            1,
+            body=thigh,
+            point=np.array([0.01, -0.2, 0.03]),
+            direction=np.array([0.3, 0.9, -0.2]),
+            is_global=False,
+        ),
+        Actuator(
+            'push_at_ground_point',
+            'PointActuator',
+            2.0,
+            -1,
+            1,
+            body=other_shank,
+            point=np.array([0.1, 0.4, -0.1]),
+            point_is_global=True,
+            direction=np.array([0.0, 0.6, 0.8]),
+            is_global=False,
+        ),
+        Actuator(
+            'twist_between_bodies',
+            'TorqueActuator',
+            5.0,
+            -1,
+            1,
+            body=shank,
+            other_body=thigh,
+            direction=np.array([0.2, 0.1, 0.97]),
+            is_global=False,
+        ),
+    ]
 
 
 def placements(multibody, q: np.ndarray, bodies: list[str]) -> dict[str, pin.SE3]:
@@ -68,53 +105,34 @@ def virtual_work(multibody, actuator: Actuator, q: np.ndarray) -> np.ndarray:
     return out * actuator.optimal_force
 
 
-def test_actuators_generalized_forces_are_their_virtual_work(so_model) -> None:
-    multibody, force_set = so_model
-    rng = np.random.default_rng(7)
-    given = read_actuators(force_set)
-    # the file's (global forces on the pelvis, global torques), and the body-frame variants
-    extra = [
-        Actuator('knee_reserve', 'CoordinateActuator', 4.0, -1, 1, coordinate='knee_angle_r'),
-        Actuator(
-            'push_femur',
-            'PointActuator',
-            3.0,
-            -1,
-            1,
-            body='femur_r',
-            point=np.array([0.01, -0.2, 0.03]),
-            direction=np.array([0.3, 0.9, -0.2]),
-            is_global=False,
-        ),
-        Actuator(
-            'push_at_ground_point',
-            'PointActuator',
-            2.0,
-            -1,
-            1,
-            body='tibia_l',
-            point=np.array([0.1, 0.4, -0.1]),
-            point_is_global=True,
-            direction=np.array([0.0, 0.6, 0.8]),
-            is_global=False,
-        ),
-        Actuator(
-            'twist_knee',
-            'TorqueActuator',
-            5.0,
-            -1,
-            1,
-            body='tibia_r',
-            other_body='femur_r',
-            direction=np.array([0.2, 0.1, 0.97]),
-            is_global=False,
-        ),
-    ]
+@pytest.mark.parametrize('model', ['gait2392', 'custom legs'])
+def test_actuators_generalized_forces_are_their_virtual_work(model: str, data: Path) -> None:
+    """gait2392's residual actuators and body-frame ones; CusToM's legs (body frames off
+    their joints' frames: centres of mass, rotated feet); with the map's own Pinocchio data
+    and with the data and slopes of the muscle paths' frame, as static optimisation passes them."""
+    if model == 'gait2392':
+        folder = data / 'opensim' / 'gait2392_so'
+        osim = read_osim(folder / 'subject01_simbody_adjusted_StaticOp.osim')
+        given = read_actuators(folder / 'gait2392_SO_weak_Residual_Actuators.xml')
+        assert {a.kind for a in given} == {'PointActuator', 'TorqueActuator'}
+        extra = body_frame_actuators(('tibia_r', 'tibia_l', 'femur_r'), 'knee_angle_r')
+    else:
+        osim = custom_leg_model(data / 'custom', height=1.78, mass=80.0)
+        given = ()
+        extra = body_frame_actuators(('RShank', 'LFoot', 'RThigh'), 'knee_angle_r')
+        extra.append(replace(extra[1], name='push_on_foot', body='RFoot'))
+    multibody = build_multibody(osim)
     actuators = [*given, *extra]
     mapping = ActuatorMap(multibody, actuators)
+    pinocchio_data = multibody.model.createData()
+    rng = np.random.default_rng(7)
     for _ in range(3):
         q = rng.uniform(-0.3, 0.3, multibody.nq)
-        matrix = mapping.matrix(q)
         expected = np.stack([virtual_work(multibody, a, q) for a in actuators], axis=1)
-        np.testing.assert_allclose(matrix, expected, atol=1e-6 * np.abs(expected).max())
-    assert {a.kind for a in given} == {'PointActuator', 'TorqueActuator'}
+        q_pin, slopes, _ = multibody.terms(q[None, :])
+        pin.computeJointJacobians(multibody.model, pinocchio_data, q_pin[0])
+        for matrix in (
+            mapping.matrix(q),
+            mapping.matrix(q, data=pinocchio_data, slopes=slopes[0]),
+        ):
+            np.testing.assert_allclose(matrix, expected, atol=1e-6 * np.abs(expected).max())
