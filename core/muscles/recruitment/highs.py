@@ -52,31 +52,33 @@ def highs_qp(
     point) and under the exact penalty's large costs.
     """
     rows, columns = matrix.shape
-    model = highspy.HighsModel()
-    lp = model.lp_
-    lp.num_col_, lp.num_row_ = columns, rows
-    lp.col_cost_ = np.asarray(linear, dtype=np.float64)
-    lp.col_lower_, lp.col_upper_ = lower, upper
-    lp.row_lower_ = lp.row_upper_ = target
-    # column-wise, its nonzeros only (scipy's csc_matrix of a dense one took 0.13 ms a call)
+    # column-wise, its nonzeros only, handed over as arrays (a HighsModel's fields, set one by
+    # one, and scipy's csc_matrix of the dense programme took 0.2-0.3 ms a call)
     by_column = np.asarray(matrix, dtype=np.float64).T
     nonzero = by_column != 0
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(nonzero.sum(axis=1))])
-    lp.a_matrix_.index_ = np.nonzero(nonzero)[1]
-    lp.a_matrix_.value_ = by_column[nonzero]
+    start = np.concatenate([[0], np.cumsum(nonzero.sum(axis=1))]).astype(np.int32)
+    index = np.nonzero(nonzero)[1].astype(np.int32)
+    value = by_column[nonzero]
+    lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    cost = np.asarray(linear, dtype=np.float64)
+    lp = (cost, lower, upper, target, target, start, index, value)
+    continuous = np.zeros(columns, dtype=np.int32)
     curved = np.flatnonzero(hessian)
-    if len(curved):
-        quadratic = model.hessian_
-        quadratic.dim_ = columns
-        quadratic.format_ = highspy.HessianFormat.kTriangular
-        quadratic.start_ = np.searchsorted(curved, np.arange(columns + 1))
-        quadratic.index_ = curved
-        quadratic.value_ = hessian[curved]
     # a programme of the shape of the last one (the next frame's) starts from its basis
     basis = highs.getBasis() if warm else None
     shape = (highs.getNumCol(), highs.getNumRow())
-    highs.passModel(model)
+    colwise, minimise = int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize)
+    if len(curved):  # HiGHS's arguments in its order: sizes, formats, sense, offset, arrays
+        triangular = int(highspy.HessianFormat.kTriangular)
+        q_start = np.searchsorted(curved, np.arange(columns + 1)).astype(np.int32)
+        q_value = np.asarray(hessian, dtype=np.float64)[curved]
+        highs.passModel(
+            columns, rows, len(value), len(curved), colwise, triangular, minimise, 0.0,
+            *lp, q_start, curved.astype(np.int32), q_value, continuous,
+        )  # fmt: skip
+    else:
+        highs.passModel(columns, rows, len(value), colwise, minimise, 0.0, *lp, continuous)
     if basis is not None and basis.valid and shape == (columns, rows):
         highs.setBasis(basis)
     highs.run()
