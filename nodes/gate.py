@@ -86,7 +86,8 @@ def absent_subscribers(node: Node, publisher: Publisher[Any], names: Sequence[st
             and qos_check_compatible(own[0].qos_profile, e.qos_profile)[0] != QoSCompatibility.ERROR
         )
     ]
-    absent = [name for name in names if name not in _names(endpoints)]
+    present = _names(endpoints)
+    absent = [name for name in names if name not in present]
     if not absent and publisher.get_subscription_count() < len(endpoints):
         absent.append('(matching)')
     return absent
@@ -98,12 +99,11 @@ def unsubscribed(node: Node, waited: Mapping[str, Sequence[str]]) -> list[str]:
     The graph downstream of a streamer: a node subscribes once it has loaded
     its model, so these are the nodes still starting.
     """
-    return [
-        f'{topic}: {name}'
-        for topic, names in waited.items()
-        for name in names
-        if name not in _names(node.get_subscriptions_info_by_topic(topic))
-    ]
+    missing = []
+    for topic, names in waited.items():  # one look at the graph per topic
+        present = _names(node.get_subscriptions_info_by_topic(topic))
+        missing += [f'{topic}: {name}' for name in names if name not in present]
+    return missing
 
 
 def _names(endpoints: Sequence[TopicEndpointInfo]) -> set[str]:
