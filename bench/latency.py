@@ -13,7 +13,7 @@ from the arrival of markers i + h: the latency beyond the declared lag.
 Printed per trial: the stages (markers -> kinematics, kinematics -> torques,
 torques -> forces, and markers -> forces) as median, p99 and max, ms; frames
 dropped (outputs missing of each complete pass); whether the latency grows
-(median of the first and of the last fifth of the run); the muscle node's
+(median and p99 of each fifth of the run); the muscle node's
 own solve time; and what the machine had to spare (idle share of its cores
 over the run, each node process's CPU, and the watch's own). Each graph runs twice: as node
 processes, and all in one process (``--one-process``: one executor, the
@@ -25,6 +25,7 @@ growing.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import signal
 import subprocess
@@ -43,6 +44,9 @@ from sensor_msgs.msg import JointState
 
 from kinestream.core import graph
 from kinestream.core.bag.topics import header_stamp_ns
+from kinestream.core.capture.c3d import read_c3d
+from kinestream.core.model.custom_mat import read_custom_model
+from kinestream.core.model.ik_setup import model_inverse_kinematics
 from kinestream.launch.processes import node_processes
 from kinestream.nodes.network import network_environment
 from kinestream.nodes.qos_profiles import qos_profile
@@ -244,17 +248,23 @@ def report(trial: Trial, arrivals: Arrivals, spare: str) -> bool:
         (anchors[k], t - anchors[k]) for k, t in arrival.get('forces', {}).items() if k in anchors
     )
     if total:
-        fifth = max(len(total) // 5, 1)
-        first = np.median([d for _, d in total[:fifth]]) * 1e3
-        last = np.median([d for _, d in total[-fifth:]]) * 1e3
-        print(f'  markers -> forces, median of the first fifth {first:.2f} ms, last {last:.2f} ms')
+        fifths = np.array_split(np.array([d for _, d in total]) * 1e3, 5)
+        print(
+            '  markers -> forces by fifth of the run, median: '
+            + ', '.join(f'{np.median(f):.2f}' for f in fifths)
+            + '; p99: '
+            + ', '.join(f'{np.percentile(f, 99):.2f}' for f in fifths)
+            + ' ms'
+        )
         # where in its pass each of the slowest 1% of frames is (frame index in the pass)
         late = sorted(
             ((t - anchors[k], k) for k, t in arrival.get('forces', {}).items() if k in anchors),
             reverse=True,
         )[: max(len(total) // 100, 1)]
         where = sorted({sorted(arrivals.markers[p]).index(stamp) for _, (p, stamp) in late})
-        print(f'  the slowest 1% of frames are at these frames of their pass: {where}')
+        passes = sorted({p for _, (p, _) in late})
+        print(f'  the slowest 1% of frames are in passes {passes} (of {len(complete)})')
+        print(f'    at these frames of their pass: {where}')
     print(f'  muscle node solve time {percentiles(arrivals.solve)} ms (median, p99, max)')
     print(f'  machine: {spare}')
     met = all(n == 0 for n in drops.values()) and p99['markers -> forces'] <= TARGET_P99
@@ -324,12 +334,41 @@ def run(trial: Trial, seconds: float, context: Context) -> bool:
     return report(trial, arrivals, text)
 
 
+def machine_speed() -> str:
+    """The side step's inverse kinematics in this process, ms a frame: how fast the host is now.
+
+    Each frame solved back to back, then with the 5 ms of a 200 Hz frame between
+    frames (as a node runs it: caches cold at each frame). On this VM the same
+    code has taken from about 0.8 to 1.9 ms a frame between runs.
+    """
+    capture = read_c3d(DATA / 'custom' / 'ChgtDirection04.c3d')
+    osim = read_custom_model(DATA / 'custom' / 'SideStep_Processed' / 'BiomechanicalModel.mat')
+    ik = model_inverse_kinematics(osim.osim, capture.markers.labels)
+    targets = capture.markers.positions[:, ik.columns]
+    ik.solve(capture.markers.positions)  # the kernels loaded, the first frame remembered
+    figures = []
+    for pause in (0.0, 1.0 / 200.0):
+        start, spent, previous = time.monotonic(), 0.0, None
+        for i, frame in enumerate(targets):
+            began = time.perf_counter()
+            previous = ik.track(frame, previous)
+            spent += time.perf_counter() - began
+            if pause:
+                time.sleep(max(start + (i + 1) * pause - time.monotonic(), 0.0))
+        figures.append(spent / len(targets) * 1e3)
+    return (
+        f'the side step\'s IK in this process {figures[0]:.2f} ms a frame back to back, '
+        f'{figures[1]:.2f} ms paced at 200 Hz'
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run each trial; print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n', 1)[0])
     parser.add_argument('--seconds', type=float, default=60.0, help='looped run per trial, s')
     parser.add_argument('--trial', default='', help='only the trials whose name has this')
     args = parser.parse_args(argv)
+    logging.disable(logging.WARNING)  # the capture's markers the model lacks, said once each
     environment, _ = network_environment(os.environ)
     os.environ.update(environment)
     context = Context()
@@ -340,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
             f'window {WINDOW}: lag {(WINDOW - 1) // 2} frames), {args.seconds:g} s looped per trial'
         )
         for trial in [t for t in TRIALS if args.trial in t.name]:
+            print(f'\nhost speed before {trial.name}: {machine_speed()}')
             run(trial, args.seconds, context)
     finally:
         rclpy.try_shutdown(context=context)
