@@ -357,7 +357,7 @@ def machine_speed() -> str:
                 time.sleep(max(start + (i + 1) * pause - time.monotonic(), 0.0))
         figures.append(spent / len(targets) * 1e3)
     return (
-        f'the side step\'s IK in this process {figures[0]:.2f} ms a frame back to back, '
+        f"the side step's IK in this process {figures[0]:.2f} ms a frame back to back, "
         f'{figures[1]:.2f} ms paced at 200 Hz'
     )
 
