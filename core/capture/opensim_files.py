@@ -8,6 +8,7 @@ point rate, the force of each ``<prefix>force_v*`` / ``<prefix>force_p*`` /
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -91,12 +92,13 @@ def _numbers(path: Path, rows: list[str], first_line: int, width: int) -> FloatA
     other (empty cells, short or long rows, a cell that is not a number) row
     by row, which names the line at fault.
     """
-    tokens = ' '.join(rows).split()
-    if len(tokens) == len(rows) * width:
-        try:
-            return np.array(tokens, dtype=np.float64).reshape(len(rows), width)
-        except ValueError:
-            pass  # a cell that is not a number: found and named below
+    table = None
+    # numpy's C reader, twice as fast as converting split tokens; it refuses a cell that is
+    # not a number and a row short or long, which the rows below name
+    with contextlib.suppress(ValueError):
+        table = np.loadtxt(rows, dtype=np.float64, ndmin=2) if rows else None
+    if table is not None and table.shape == (len(rows), width):
+        return table
     data = np.full((len(rows), width), np.nan)
     for i, row in enumerate(rows):
         cells = row.split('\t') if '\t' in row else row.split()

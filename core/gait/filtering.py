@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
-from scipy.signal import butter, lfilter, lfiltic, savgol_coeffs
+from scipy.linalg import hankel
+from scipy.signal import butter, lfilter, savgol_coeffs
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -62,17 +63,20 @@ def butterworth_zero_phase(
 
 
 def _one_pass(values: FloatArray, b: FloatArray, a: FloatArray) -> FloatArray:
+    """One forward pass over (N, ...) samples, every column at once, its first samples kept.
+
+    The filter's state before sample ``head`` is the one its past inputs and
+    outputs would leave, both taken as those first samples (scipy's lfiltic
+    with y = x): for the transposed direct form that state is the Hankel
+    matrix of b - a applied to them, newest first.
+    """
     head = BUTTERWORTH_ORDER
     out = np.array(values, dtype=np.float64, copy=True)
     if len(values) <= head:
         return out
     flat = out.reshape(len(values), -1)
-    for column in range(flat.shape[1]):
-        past = flat[head - 1 :: -1, column] if head else flat[:0, column]
-        state = lfiltic(b, a, y=past, x=past)
-        flat[head:, column], _ = lfilter(
-            b, a, np.asarray(values).reshape(len(values), -1)[head:, column], zi=state
-        )
+    state = hankel((b - a)[1:] / a[0]) @ flat[head - 1 :: -1]
+    flat[head:], _ = lfilter(b, a, flat[head:], axis=0, zi=state)
     return out
 
 

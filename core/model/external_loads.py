@@ -243,7 +243,7 @@ def load_samples(loads: ExternalLoads, table: Table | None = None) -> list[LoadS
 def interpolate(
     sample_times: FloatArray, values: FloatArray, times: FloatArray, method: Interpolation
 ) -> tuple[FloatArray, BoolArray]:
-    """(F, 3) ``values`` (S, 3) at ``times`` (F,), and (F,) which times the samples cover.
+    """(F, K) ``values`` (S, K) at ``times`` (F,), and (F,) which times the samples cover.
 
     ``spline``: the natural cubic spline through the samples (piecewise linear
     below four samples); ``linear``: between the two samples around each time.
@@ -254,13 +254,13 @@ def interpolate(
         if sample_times.size
         else np.zeros(times.shape, dtype=bool)
     )
-    out = np.zeros((len(times), 3))
+    out = np.zeros((len(times), values.shape[1]))
     if not covered.any():
         return out, covered
     if method == 'spline' and len(sample_times) >= SPLINE_SAMPLES:
         out[covered] = CubicSpline(sample_times, values, axis=0, bc_type='natural')(times[covered])
     else:
-        for k in range(3):
+        for k in range(values.shape[1]):
             out[covered, k] = np.interp(times[covered], sample_times, values[:, k])
     return out, covered
 
@@ -328,13 +328,14 @@ def applied_loads(
     covered = np.ones(len(times), dtype=bool)
     for sample in samples:
         external = sample.external
-        force, inside = interpolate(sample.times, sample.force, times, interpolation)
-        torque, _ = interpolate(sample.times, sample.torque, times, interpolation)
+        # force, torque and point (when given) through one spline: (F, 6) or (F, 9)
+        columns = [sample.force, sample.torque, *([] if sample.point is None else [sample.point])]
+        values, inside = interpolate(sample.times, np.hstack(columns), times, interpolation)
+        force, torque, local = values[:, :3], values[:, 3:6], values[:, 6:]
         rotation, _ = placements[external.force_frame]
         if sample.point is None:
             point = placements[external.body][1].copy()
         else:
-            local, _ = interpolate(sample.times, sample.point, times, interpolation)
             point_rotation, point_origin = placements[external.point_frame]
             point = np.einsum('fij,fj->fi', point_rotation, local) + point_origin
         loads.append(
