@@ -28,7 +28,9 @@ STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
 #: Smallest curvature of the model, relative to its largest: for a large p, |x|^(p - 2)
 #: spans many decades (1e-58 to 1e3 at p = 32), which no QP solver takes; the floor
 #: changes the steps only, never the optimum they lead to (the gradient is J's own).
-CURVATURE_FLOOR = 1e-8
+#: At 1e-8, DAQP failed the first step of a gait2392 frame at p = 32 on an AVX-512 host
+#: (the frame then kept its p = 2 start); from 1e-7 to 1e-5 the SQP ends at the same optimum.
+CURVATURE_FLOOR = 1e-6
 
 
 def sequential(
