@@ -93,10 +93,11 @@ def _numbers(path: Path, rows: list[str], first_line: int, width: int) -> FloatA
     by row, which names the line at fault.
     """
     table = None
-    # numpy's C reader, twice as fast as converting split tokens; it refuses a cell that is
-    # not a number and a row short or long, which the rows below name
+    # numpy's C reader, twice as fast as converting split tokens, without comments (a '#'
+    # would end a row there); it refuses a cell that is not a number and a row short or
+    # long, which the rows below name
     with contextlib.suppress(ValueError):
-        table = np.loadtxt(rows, dtype=np.float64, ndmin=2) if rows else None
+        table = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2) if rows else None
     if table is not None and table.shape == (len(rows), width):
         return table
     data = np.full((len(rows), width), np.nan)

@@ -28,9 +28,12 @@ STEP_TOLERANCE = 1e-8  # largest change of a variable that ends the SQP
 #: Smallest curvature of the model, relative to its largest: for a large p, |x|^(p - 2)
 #: spans many decades (1e-58 to 1e3 at p = 32), which no QP solver takes; the floor
 #: changes the steps only, never the optimum they lead to (the gradient is J's own).
-#: At 1e-8, DAQP failed the first step of a gait2392 frame at p = 32 on an AVX-512 host
-#: (the frame then kept its p = 2 start); from 1e-7 to 1e-5 the SQP ends at the same optimum.
-CURVATURE_FLOOR = 1e-6
+CURVATURE_FLOOR = 1e-8
+#: A step whose QP fails is tried again with the floor this many times higher, up to
+#: LARGEST_FLOOR: DAQP fails some steps at large p (gait2392 at p = 32) that it solves
+#: with a better conditioned model.
+FLOOR_RAISE = 100.0
+LARGEST_FLOOR = 1e-4
 
 
 def sequential(
@@ -58,6 +61,7 @@ def sequential(
         return z, status, total
     decision = slice(0, programme.variables)
     penalty = programme.linear()
+    floor = CURVATURE_FLOOR
     for _ in range(MAX_STEPS):
         magnitude = np.maximum(np.abs(z[decision]), TINY)
         scale = float(np.sum(magnitude**p))  # J at z: the QP stays well scaled for large p
@@ -69,14 +73,18 @@ def sequential(
         hessian = np.zeros_like(z)
         gradient[decision] = p * magnitude ** (p - 1) * np.sign(z[decision]) / scale
         curvature = p * (p - 1) * magnitude ** (p - 2) / scale
-        hessian[decision] = np.maximum(curvature, CURVATURE_FLOOR * curvature.max())
-        candidate, status, iterations = programme.solve(
-            hessian, gradient - hessian * z + penalty, coefficients, target, bounds
-        )
-        total += iterations
+        while True:
+            hessian[decision] = np.maximum(curvature, floor * curvature.max())
+            candidate, status, iterations = programme.solve(
+                hessian, gradient - hessian * z + penalty, coefficients, target, bounds
+            )
+            total += iterations
+            if status == SolverStatus.SOLVED or floor * FLOOR_RAISE > LARGEST_FLOOR:
+                break
+            floor *= FLOOR_RAISE
         if status != SolverStatus.SOLVED:
-            # a step that fails leaves the last iterate: feasible, and no worse than
-            # the p = 2 start; it stands
+            # a step that fails at every floor leaves the last iterate: feasible, and no
+            # worse than the p = 2 start; it stands
             break
         direction = candidate - z
         now, slope = cost(z), float((gradient + penalty) @ direction)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from kinestream.core.capture.opensim_files import read_trc
+from kinestream.core.capture.opensim_files import read_table, read_trc
 from kinestream.core.errors import CaptureError
 
 if TYPE_CHECKING:
@@ -105,3 +105,17 @@ def test_read_trc_refuses_names_that_are_not_num_markers(data: Path, tmp_path: P
     broken.write_text('\n'.join(lines) + '\n')
     with pytest.raises(CaptureError, match=f'{broken}:4: 40 marker names, but NumMarkers'):
         read_trc(broken)
+
+
+def test_read_table_names_a_cell_that_is_not_a_number(tmp_path: Path) -> None:
+    # numpy's reader would take '#' for a comment and read the row as [1, 3]
+    path = tmp_path / 'bad.mot'
+    path.write_text('name\nendheader\ntime\ta\tb\n0\t1\t2\n1\t3\t4#x\n', encoding='utf-8')
+    with pytest.raises(CaptureError, match=r'bad\.mot:5: .*4#x'):
+        read_table(path)
+
+
+def test_read_table_reads_empty_cells_as_nan(tmp_path: Path) -> None:
+    path = tmp_path / 'gaps.mot'
+    path.write_text('name\nendheader\ntime\ta\tb\n0\t1\t2\n1\t\t4\n', encoding='utf-8')
+    np.testing.assert_array_equal(read_table(path).data, [[0, 1, 2], [1, np.nan, 4]])
