@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 
 from kinestream.core.errors import ModelError
-from kinestream.core.model.multibody import cross
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -76,11 +75,7 @@ def inverse_dynamics(
             msg = f'load on body {load.body!r}: the model has no such body ({known})'
             raise ModelError(msg)
     frames = [model.frames[multibody.body_frames[load.body]] for load in loads]
-    # spatial force about the ground origin, ground axes: (F, p x F + T)
-    wrenches = [
-        np.concatenate([load.force, cross(load.point, load.force) + load.torque], axis=1)
-        for load in loads
-    ]
+    ground_axes = np.eye(3)
     tau_pin = np.empty_like(q_pin)
     fext = pin.StdVec_Force()
     fext.extend([pin.Force.Zero()] * model.njoints)  # copied in: one zero force per joint
@@ -92,9 +87,11 @@ def inverse_dynamics(
         pin.forwardKinematics(model, data, q_pin[i])
         for joint in joints:
             fext[joint] = pin.Force.Zero()
-        for frame, wrench in zip(frames, wrenches, strict=True):
-            # oMi maps joint to ground: the joint-frame force is oMi^-1 of the ground one
+        for frame, load in zip(frames, loads, strict=True):
+            # the load's force and torque about its point, ground axes, moved to the joint's
+            # frame: oMi maps joint to ground, so oMi^-1 times the point's placement in ground
             oMi = data.oMi[frame.parentJoint]
-            fext[frame.parentJoint] += oMi.actInv(pin.Force(wrench[i]))
+            at_point = oMi.actInv(pin.SE3(ground_axes, load.point[i]))
+            fext[frame.parentJoint] += at_point.act(pin.Force(load.force[i], load.torque[i]))
         tau_pin[i] = pin.rnea(model, data, q_pin[i], v_pin[i], a_pin[i], fext)
     return multibody.generalized(q, tau_pin, slopes=slopes)

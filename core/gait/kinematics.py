@@ -235,6 +235,9 @@ class InverseKinematics:
         self.model = pin.Model(multibody.model)
         self.frames = [self._add_marker_frame(by_name[name]) for name in self.used]
         self.data = self.model.createData()
+        # the Pinocchio configuration and slopes of the last q placed, by its bytes: a step's
+        # Jacobian is taken where its residual was, which need not expand q again
+        self._placed: tuple[bytes, FloatArray, FloatArray] = (b'', np.empty(0), np.empty(0))
         self._placements()
         self.free = ~multibody.locked
         self.reference = (
@@ -339,9 +342,17 @@ class InverseKinematics:
 
     def marker_positions(self, q: FloatArray) -> FloatArray:
         """Marker positions (M, 3) in ground at coordinates q (n,)."""
-        q_pin, _, _ = self.multibody.terms(q[None, :])
-        pin.forwardKinematics(self.model, self.data, q_pin[0])
+        q_pin, _ = self._terms(q)
+        pin.forwardKinematics(self.model, self.data, q_pin)
         return self._positions()
+
+    def _terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Pinocchio configuration and slopes (nv,) each at q (n,), the last ones kept."""
+        key = q.tobytes()
+        if key != self._placed[0]:
+            q_pin, slopes, _ = self.multibody.terms(q[None, :])
+            self._placed = (key, q_pin[0], slopes[0])
+        return self._placed[1], self._placed[2]
 
     def _positions(self) -> FloatArray:
         return self.joints.points(self.data, self.joint_of, self.offsets)[1]
@@ -360,8 +371,8 @@ class InverseKinematics:
         self, q: FloatArray, positions: FloatArray, rows: IntArray, sqrt_w: FloatArray
     ) -> FloatArray:
         """(R, n) ``rows`` of :meth:`_jacobian`, each times its ``sqrt_w`` (R,)."""
-        q_pin, slopes, _ = self.multibody.terms(q[None, :])
-        pin.computeJointJacobians(self.model, self.data, q_pin[0])
+        q_pin, slopes = self._terms(q)
+        pin.computeJointJacobians(self.model, self.data, q_pin)
         return np.asarray(
             ik_kernels.weighted_jacobian(
                 np.ascontiguousarray(self.data.J),
@@ -369,7 +380,7 @@ class InverseKinematics:
                 self.joint_of,
                 positions,
                 self.multibody.drivers,
-                slopes[0],
+                slopes,
                 rows,
                 sqrt_w,
                 self.multibody.nq,

@@ -261,6 +261,25 @@ class FunctionBank:
             value[e], first[e], second[e] = scale * f[0], scale * d1[0], scale * d2[0]
         return value, first, second
 
+    def substituted(self, x: FloatArray, at: IntArray) -> FloatArray:
+        """(3, n): x (n,) with function e applied to x[at[e]] (E,), and both derivatives.
+
+        Row 0 is x with those entries replaced by the functions' values, rows 1
+        and 2 the derivatives (1 and 0 at the other entries): a coupled
+        model's configuration from its coordinates, in one compiled call when
+        every function is a spline.
+        """
+        if self._splines.size == self.size:
+            at = np.ascontiguousarray(at, dtype=np.intp)
+            return np.asarray(
+                spline_kernels.substituted(
+                    np.ascontiguousarray(x, dtype=np.float64), at, *self._table
+                )
+            )
+        out = np.stack([np.array(x, dtype=np.float64), np.ones(len(x)), np.zeros(len(x))])
+        out[:, at] = np.stack(self(np.asarray(x, dtype=np.float64)[at]))
+        return out
+
 
 def _unscaled(function: Function) -> tuple[float, Function]:
     """(scale, g) with ``function`` = scale g and g not a Multiplier."""

@@ -104,16 +104,12 @@ class Multibody:
     def terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(F, nv) Pinocchio configuration f_k(q), and the first and second derivatives of f_k."""
         x = np.atleast_2d(np.asarray(q, dtype=np.float64))[:, self.drivers]
+        if x.shape[0] == 1 and self.coupled:  # one frame (a node's): one compiled call
+            out = self.coupled_functions.substituted(x[0], self.coupled_index)
+            return out[0:1], out[1:2], out[2:3]
         q_pin = x  # a copy already: fancy indexing
         slopes = np.ones(x.shape)
         curvatures = np.zeros(x.shape)
-        if x.shape[0] == 1:  # one frame (inverse kinematics): every function in one call
-            if self.coupled:
-                coupled = self.coupled_index
-                q_pin[0, coupled], slopes[0, coupled], curvatures[0, coupled] = (
-                    self.coupled_functions(x[0, coupled])
-                )
-            return q_pin, slopes, curvatures
         for k in self.coupled:
             q_pin[:, k], slopes[:, k], curvatures[:, k] = value_and_derivatives(
                 self.functions[k], x[:, k]

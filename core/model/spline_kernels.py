@@ -52,3 +52,32 @@ def simm_values(  # noqa: PLR0917 - numba compiles positional parameters only
         out[e, 1] = b[e, i] + dx * (2.0 * c[e, i] + 3.0 * dx * d[e, i])
         out[e, 2] = 2.0 * c[e, i] + 6.0 * d[e, i] * dx
     return out
+
+
+@numba.njit(cache=True)
+def substituted(  # noqa: PLR0917 - numba compiles positional parameters only
+    x: FloatArray,
+    at: IntArray,
+    knots: FloatArray,
+    values: FloatArray,
+    b: FloatArray,
+    c: FloatArray,
+    d: FloatArray,
+    counts: IntArray,
+) -> FloatArray:
+    """(3, n): x (n,) with spline e applied to x[at[e]], and the first and second derivatives.
+
+    Row 0 is x with those E entries replaced by their splines' values; rows 1
+    and 2 are 1 and 0 elsewhere (the derivatives of the identity) and the
+    splines' derivatives at those entries. The tables as :func:`simm_values`'.
+    """
+    out = np.empty((3, x.shape[0]))
+    out[0] = x
+    out[1] = 1.0
+    out[2] = 0.0
+    splines = simm_values(x[at], knots, values, b, c, d, counts)
+    for e in range(at.shape[0]):
+        out[0, at[e]] = splines[e, 0]
+        out[1, at[e]] = splines[e, 1]
+        out[2, at[e]] = splines[e, 2]
+    return out

@@ -112,3 +112,24 @@ def check_bank(functions: list, rng: np.random.Generator) -> None:
             ]
         )
         np.testing.assert_allclose(np.stack(bank(x), axis=1), expected, rtol=1e-13, atol=1e-15)
+
+
+def test_functions_bank_substituted_replaces_its_entries_only() -> None:
+    # as a coupled model's configuration: entries 5, 1, 3 of x replaced by the functions
+    functions = [
+        SimmSpline(KNOTS, VALUES),
+        Multiplier(-0.5, SimmSpline(KNOTS[:5], VALUES[:5])),
+        Linear(2.0, 1.0),
+        Polynomial((1.0, -2.0, 0.5)),
+    ]
+    at = np.array([5, 1, 3])
+    rng = np.random.default_rng(1)
+    for bank_of in (functions[:3], functions[:2]):  # mixed, and splines only (compiled)
+        bank = FunctionBank(bank_of)
+        for x in rng.uniform(-3.0, 3.0, (10, 7)):
+            out = bank.substituted(x, at[: len(bank_of)])
+            expected = np.stack([x, np.ones(7), np.zeros(7)])
+            for f, entry in zip(bank_of, at, strict=False):
+                parts = value_and_derivatives(f, np.array([x[entry], x[entry]]))
+                expected[:, entry] = [part[0] for part in parts]
+            np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-15)
