@@ -348,7 +348,7 @@ class InverseKinematics:
 
     def _terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Pinocchio configuration and slopes (nv,) each at q (n,), the last ones kept."""
-        key = q.tobytes()
+        key = np.asarray(q, dtype=np.float64).tobytes()
         if key != self._placed[0]:
             q_pin, slopes, _ = self.multibody.terms(q[None, :])
             self._placed = (key, q_pin[0], slopes[0])

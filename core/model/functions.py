@@ -241,8 +241,9 @@ class FunctionBank:
             for e, (scale, f) in enumerate(unscaled)
             if not isinstance(f, SimmSpline | Linear | Constant)
         ]
-        if self._splines.size:  # the compiled kernel loaded now, not at a stream's first frame
+        if self._splines.size:  # the compiled kernels loaded now, not at a stream's first frame
             self(np.zeros(self.size))
+            self.substituted(np.zeros(self.size), np.arange(self.size))
 
     def __call__(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """f, f' and f'' (E,) each of the functions, function e at x[e] (E,)."""
