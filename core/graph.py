@@ -114,6 +114,9 @@ MUSCLES = Topic(name='/muscles/forces', type='kinestream_msgs/msg/MuscleForces')
 DIAGNOSTICS = Topic(
     name='/diagnostics', type='diagnostic_msgs/msg/DiagnosticArray', namespaced=False
 )
+#: A node's name, published once its gate has opened (every taker of the topics it holds
+#: subscribed and matched, as its own process sees them); a streamer waits for these too.
+READY = Topic(name='/graph/ready', type='std_msgs/msg/String', qos=STATUS)
 RIDE_STATES = Topic(name='/ride/joint_states', type='sensor_msgs/msg/JointState', qos=REAL_TIME)
 SEAT_ACCEL = Topic(name='/ride/seat_accel', type='geometry_msgs/msg/AccelStamped', qos=REAL_TIME)
 SEAT_POSE = Topic(name='/ride/seat_pose', type='geometry_msgs/msg/PoseStamped', qos=REAL_TIME)
@@ -377,6 +380,16 @@ class Graph:
         begins once every node of the graph has started (subscribed to its inputs).
         """
         return [entry for node in self.nodes for entry in self.wait_nodes(node.process)]
+
+    def wait_ready(self) -> list[str]:
+        """The ROS names of the nodes but the streamer that hold topics until their takers come.
+
+        Each announces on :data:`READY` when its gate opens; the streamer waits
+        for them (``wait_ready``): a node whose own view of the graph lags
+        discovery would otherwise queue the stream's first frames until it
+        caught up.
+        """
+        return sorted(node.name for node in self.nodes if self.wait_nodes(node.process))
 
 
 def gait_graph(*, coordinates: bool, window: int, muscles: bool, emg: bool) -> Graph:

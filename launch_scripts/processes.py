@@ -313,7 +313,8 @@ def run_stream_graph(
     streamer's; ``nodes``: those of the graph's other nodes (process: parameters).
     Each node waits, before it publishes, for the nodes of the graph that take
     its topics, by name (:meth:`Graph.wait_nodes`); the streamer for those of
-    every node too (:meth:`Graph.wait_graph`). With ``args.one_process``
+    every node too (:meth:`Graph.wait_graph`), and for their gates to have
+    opened (:meth:`Graph.wait_ready`). With ``args.one_process``
     the recorder, the nodes and the streamer share one process and one
     executor (:mod:`kinestream.nodes.group`); the dashboard and the Foxglove
     bridge keep their own. Returns the exit code (130 on Ctrl-C) and prints
@@ -372,11 +373,12 @@ def graph_members(
     members += [
         (node, {**given.get(node.process, {}), **waits(node.process)}) for node in graph.nodes
     ]
-    downstream = recorded.wait_graph()
+    downstream, gated = recorded.wait_graph(), recorded.wait_ready()
     streamer = {
         **parameters,
         **waits(graph.streamer.process),
         **({'wait_graph': downstream} if downstream else {}),
+        **({'wait_ready': gated} if gated else {}),
         'rate': args.rate,
         'loop': args.loop,
         'exit_on_finish': not args.record and not args.loop,

@@ -11,11 +11,13 @@ them in one of two ways, its messages queued in order meanwhile:
 - ``wait_for_subscribers`` N: the primary publisher (the first) has N
   subscribers and each other one at least one, whoever they are.
 
-After ``wait_timeout`` s they go out anyway, with a warning. The streaming
-nodes (:mod:`kinestream.nodes.streamer`) wait the same ways before their first step,
-and also for the graph downstream (``wait_graph``, the same entries on the
-topics the other nodes hold: :func:`unsubscribed`), so that no node is still
-starting when the stream begins.
+After ``wait_timeout`` s they go out anyway, with a warning. Once open, a
+gate publishes its node's name on ``graph/ready`` (transient local). The
+streaming nodes (:mod:`kinestream.nodes.streamer`) wait the same ways before
+their first step, and also for the graph downstream (``wait_graph``, the same
+entries on the topics the other nodes hold: :func:`unsubscribed`) and for those
+nodes' gates (``wait_ready``), so that no node is still starting, or still
+discovering its takers, when the stream begins.
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ from typing import TYPE_CHECKING, Any
 
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSCompatibility, qos_check_compatible
+from std_msgs.msg import String
 
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import READY
+from kinestream.nodes.qos_profiles import qos_profile
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -39,6 +44,7 @@ if TYPE_CHECKING:
 POLL_PERIOD = 0.02  # s
 WAIT_NODES = 'wait_nodes'
 WAIT_GRAPH = 'wait_graph'
+WAIT_READY = 'wait_ready'
 
 
 def parse_wait_nodes(
@@ -170,8 +176,14 @@ class SubscriberGate:
         self._deadline = time.monotonic() + timeout
         self._open = wanted <= 0 and not self._waited
         self._queue: deque[tuple[Publisher[Any], Any]] = deque()
-        if not self._open:
+        self._ready = node.create_publisher(String, READY.relative, qos_profile(READY.qos))
+        if self._open:
+            self._announce()
+        else:
             self._timer = node.create_timer(POLL_PERIOD, self._check)
+
+    def _announce(self) -> None:
+        self._ready.publish(String(data=self._node.get_name()))
 
     def publish(self, publisher: Publisher[Any], message: Any) -> None:  # noqa: ANN401 - any message
         """Publish now if the gate is open, else queue."""
@@ -201,3 +213,4 @@ class SubscriberGate:
         while self._queue:
             publisher, message = self._queue.popleft()
             publisher.publish(message)
+        self._announce()

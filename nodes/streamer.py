@@ -33,13 +33,15 @@ from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from kinestream.core.capture.timeline import Schedule, sec_nanosec
-from kinestream.core.graph import STATUS
+from kinestream.core.graph import READY, STATUS
 from kinestream.nodes.gate import (
     WAIT_GRAPH,
     WAIT_NODES,
+    WAIT_READY,
     parse_wait_nodes,
     published_only,
     unready,
@@ -91,6 +93,9 @@ class StreamOptions:
             before the first step, wait until those nodes have subscribed to
             them (:func:`kinestream.nodes.gate.unsubscribed`): no node of the
             graph is still starting when the stream begins.
+        wait_ready: the nodes (by name) whose gates must have opened, as each
+            announces on ``graph/ready`` (:mod:`kinestream.nodes.gate`): their own
+            view of the graph has caught up with its takers.
         wait_timeout: how long to wait for them, s; then publish anyway, with a warning.
 
     """
@@ -105,6 +110,7 @@ class StreamOptions:
     wait_topics: tuple[str, ...] = ()
     wait_nodes: tuple[str, ...] = ()
     wait_graph: tuple[str, ...] = ()
+    wait_ready: tuple[str, ...] = ()
     wait_timeout: float = 30.0
 
 
@@ -170,6 +176,11 @@ class Streamer:
         self._stopping = False
         self._finished = threading.Event()
         self._status = node.create_publisher(ReplayStatus, status_topic, qos_profile(STATUS))
+        self._ready: set[str] = set()
+        if options.wait_ready:
+            # every gate's announcement: transient local, each kept until taken
+            ready = qos_profile(READY.qos._replace(history='keep_all'))
+            node.create_subscription(String, READY.relative, self._on_ready, ready)
         node.create_service(Trigger, '~/pause', self._on_pause)
         node.create_service(Trigger, '~/resume', self._on_resume)
         node.create_service(Seek, '~/seek', self._on_seek)
@@ -268,6 +279,11 @@ class Streamer:
             self.publish_status()
         return response
 
+    def _on_ready(self, message: String) -> None:
+        with self._wake:
+            self._ready.add(message.data)
+            self._wake.notify_all()
+
     def _restart_at(self, step: int) -> None:
         self._schedule.restart(float(self._times[step]), time.monotonic())
 
@@ -278,6 +294,7 @@ class Streamer:
             and not any(self._wait_topics.values())
             and not self._waited_nodes
             and not self._downstream
+            and not self._options.wait_ready
         ):
             return
         deadline = time.monotonic() + self._options.wait_timeout
@@ -291,6 +308,11 @@ class Streamer:
                 ]
                 missing += unready(self._node, self._publishers, self._waited_nodes)
                 missing += unsubscribed(self._node, self._downstream)
+                missing += [
+                    f'{READY.relative}: {name} (its gate not open yet)'
+                    for name in self._options.wait_ready
+                    if name not in self._ready
+                ]
                 if not missing:
                     return
                 if time.monotonic() >= deadline:
@@ -414,6 +436,9 @@ class StreamingNode(Node):
             ),
             wait_graph=tuple(
                 self.declare_parameter(WAIT_GRAPH, Parameter.Type.STRING_ARRAY).value or ()
+            ),
+            wait_ready=tuple(
+                self.declare_parameter(WAIT_READY, Parameter.Type.STRING_ARRAY).value or ()
             ),
             wait_timeout=float(self.declare_parameter('wait_timeout', 30.0).value),
         )

@@ -246,6 +246,18 @@ def test_gait_graph_wait_graph_is_every_node_but_the_streamers_wait() -> None:
     ]
 
 
+def test_gait_graph_wait_ready_names_the_nodes_that_hold_topics_for_takers() -> None:
+    graph = gait_graph(coordinates=False, window=9, muscles=True, emg=False)
+    # without a recorder the skeleton's and the muscles' topics have no taker in the graph
+    assert graph.wait_ready() == ['inverse_dynamics', 'inverse_kinematics']
+    assert graph.with_recorder().wait_ready() == [
+        'inverse_dynamics',
+        'inverse_kinematics',
+        'muscle_forces',
+        'skeleton',
+    ]
+
+
 def test_ride_graph_as_launched() -> None:
     graph = ride_graph()
     assert graph.status.name == '/ride/replay_status'

@@ -96,6 +96,7 @@ def test_graph_members_give_the_streamer_the_graph_downstream(tmp_path: Path) ->
             + (',recorder' if record else '')
             in waits
         )
+        assert values['wait_ready'] == recorded.wait_ready()
         # a node's own wait names the same takers the streamer waits for
         for node, node_values in members[:-1]:
             for entry in node_values.get('wait_nodes', []):

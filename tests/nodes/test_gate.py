@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 from conftest import Spinner, wait_for
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Int32
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Int32, String
 
 from kinestream.core.errors import KinestreamError
 from kinestream.nodes.gate import SubscriberGate, parse_wait_nodes, unready
@@ -104,3 +105,41 @@ def test_gate_node_subscribed_with_an_incompatible_qos_is_absent(ros_context) ->
         spinner.stop()
         source.destroy_node()
         downstream.destroy_node()
+
+
+def test_gate_announces_its_node_once_open(ros_context) -> None:
+    """graph/ready carries the node's name when its gate opens, and late subscribers get it."""
+    source = Node(
+        'announced_source',
+        context=ros_context,
+        parameter_overrides=[Parameter('wait_nodes', value=['/gated=announced_taker'])],
+    )
+    publisher = source.create_publisher(Int32, '/gated', QOS)
+    gate = SubscriberGate(source, [publisher], wanted=0, timeout=TIMEOUT)
+    names: list[str] = []
+    watcher = Node('ready_watcher', context=ros_context)
+    durable = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    spinner = Spinner(ros_context, [source, watcher])
+    try:
+        watcher.create_subscription(String, '/graph/ready', lambda m: names.append(m.data), durable)
+        wait_for(lambda: watcher.count_publishers('/graph/ready') >= 1, TIMEOUT, 'the gate')
+        gate.publish(publisher, Int32(data=1))
+        # closed: its taker has not come; nothing announced
+        quiet_until = time.monotonic() + 0.5
+        while time.monotonic() < quiet_until:
+            assert names == []
+            time.sleep(0.05)
+        taker = Listener('announced_taker', ros_context)
+        spinner.add(taker)
+        wait_for(lambda: names == ['announced_source'], TIMEOUT, 'the announcement')
+        wait_for(lambda: taker.received() == [1], TIMEOUT, 'the held message')
+        # transient local: a subscriber that comes after the gate opened is told too
+        late: list[str] = []
+        watcher.create_subscription(String, '/graph/ready', lambda m: late.append(m.data), durable)
+        wait_for(lambda: late == ['announced_source'], TIMEOUT, 'the announcement, late')
+    finally:
+        spinner.stop()

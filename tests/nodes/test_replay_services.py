@@ -16,7 +16,7 @@ from std_srvs.srv import Trigger
 
 from kinestream.core.graph import STATUS
 from kinestream.launch.processes import NodeProcesses
-from kinestream.nodes.gate import unsubscribed
+from kinestream.nodes.gate import SubscriberGate, unsubscribed
 from kinestream.nodes.qos_profiles import qos_profile
 from kinestream.nodes.replay import CaptureReplay
 from kinestream_msgs.msg import MarkerFrame, ReplayStatus
@@ -224,4 +224,33 @@ def test_replay_waits_for_the_graph_downstream(ros_context, data: Path) -> None:
         replay.destroy_node()
         node.destroy_node()
         late.destroy_node()
+    assert frames == [*range(20, 25)]
+
+
+def test_replay_waits_for_the_gates_downstream(ros_context, data: Path) -> None:
+    """No frame goes out until a node named in ``wait_ready`` has announced its open gate."""
+    replay = short_replay(ros_context, data, first_frame=20, last_frame=24, wait_ready=['gated'])
+    node, frames, _ = frame_listener(ros_context, 'gates_test')
+    spinner = Spinner(ros_context, [replay, node])
+    gated = Node('gated', context=ros_context)
+    try:
+        wait_for(
+            lambda: replay.count_subscribers('/mocap/markers') >= 1,
+            TIMEOUT,
+            'the markers subscriber',
+        )
+        # subscribed, but its gate (its own view of its takers) not open: no frame
+        quiet_until = time.monotonic() + 1.0
+        while time.monotonic() < quiet_until:
+            assert frames == []
+            time.sleep(0.05)
+        # a gate with nothing to wait for opens at once, and says so
+        SubscriberGate(gated, [], wanted=0, timeout=TIMEOUT)
+        spinner.add(gated)
+        wait_for(lambda: len(frames) == 5, TIMEOUT, 'every frame once the gate opened')
+    finally:
+        spinner.stop()
+        replay.destroy_node()
+        node.destroy_node()
+        gated.destroy_node()
     assert frames == [*range(20, 25)]
