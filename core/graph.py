@@ -148,6 +148,7 @@ TOPICS = (
     RIDE_STATUS,
     SAFETY,
     PLAYER_STATUS,
+    READY,
 )
 
 

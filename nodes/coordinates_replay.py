@@ -11,7 +11,8 @@ one plate per ExternalForce, with the columns its identifiers choose.
 Parameters: ``file``, ``model`` (.osim: coordinate names and which are
 angles), ``grf``, ``loads``, ``cutoff``, ``rate``, ``loop``, ``first_frame``,
 ``last_frame``, ``start_paused``, ``frame_id`` (default ``ground``),
-``wait_for_subscribers``, ``wait_topics``, ``wait_timeout``, ``exit_on_finish``.
+``wait_for_subscribers``, ``wait_topics``, ``wait_nodes``, ``wait_graph``, ``wait_ready``
+(:class:`kinestream.nodes.streamer.StreamOptions`), ``wait_timeout``, ``exit_on_finish``.
 
 Topics: ``kinematics/joint_states`` (sensor_msgs/JointState),
 ``kinematics/joint_kinematics`` (kinestream_msgs/JointKinematics),

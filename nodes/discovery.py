@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from kinestream.core.bag.msgdefs import message_definition
 from kinestream.core.errors import KinestreamError
+from kinestream.core.graph import READY
 from kinestream.nodes.interfaces import message_class
 
 if TYPE_CHECKING:
@@ -18,7 +19,9 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
 
-DEFAULT_EXCLUDE = ('/rosout', '/parameter_events')
+#: ROS's own topics, and the gates' start-up announcements (a recording of them, played
+#: back transient local, would open the start-up barrier of a graph started meanwhile)
+DEFAULT_EXCLUDE = ('/rosout', '/parameter_events', READY.name)
 
 
 class TopicDiscovery:

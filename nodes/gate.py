@@ -12,7 +12,7 @@ them in one of two ways, its messages queued in order meanwhile:
   subscribers and each other one at least one, whoever they are.
 
 After ``wait_timeout`` s they go out anyway, with a warning. Once open, a
-gate publishes its node's name on ``graph/ready`` (transient local). The
+gate publishes its node's fully qualified name on ``graph/ready`` (transient local). The
 streaming nodes (:mod:`kinestream.nodes.streamer`) wait the same ways before
 their first step, and also for the graph downstream (``wait_graph``, the same
 entries on the topics the other nodes hold: :func:`unsubscribed`) and for those
@@ -183,7 +183,7 @@ class SubscriberGate:
             self._timer = node.create_timer(POLL_PERIOD, self._check)
 
     def _announce(self) -> None:
-        self._ready.publish(String(data=self._node.get_name()))
+        self._ready.publish(String(data=self._node.get_fully_qualified_name()))
 
     def publish(self, publisher: Publisher[Any], message: Any) -> None:  # noqa: ANN401 - any message
         """Publish now if the gate is open, else queue."""

@@ -7,7 +7,8 @@ fast as the subscribers take it without loss), ``loop``, ``first_frame``,
 ``last_frame`` (-1 the end; 0-based indices into the file's frames), ``repeat``
 (passes of the range before finishing),
 ``start_paused``, ``frame_id``, ``wait_for_subscribers``, ``wait_topics`` (the topics
-whose subscribers are waited for; default all), ``wait_timeout`` (s),
+whose subscribers are waited for; default all), ``wait_nodes``, ``wait_graph``,
+``wait_ready`` (:class:`kinestream.nodes.streamer.StreamOptions`), ``wait_timeout`` (s),
 ``viz_rate`` (Hz of /mocap/markers_viz, 0 off), ``preload_mb`` (serialize
 every frame at load when they fit in this many MB), ``exit_on_finish`` (exit once
 the last frame is published and acknowledged).

@@ -9,7 +9,8 @@ Parameters: ``ride`` (the ride description, ``winx_ride.json``), ``params``
 recording's bag directory), ``duration``
 (s, 30 by default), ``period`` (sample period, s, 0.01 by default), and the
 stream's ``rate``, ``loop``, ``first_frame``, ``last_frame``, ``start_paused``,
-``wait_for_subscribers``, ``wait_topics``, ``wait_timeout``, ``exit_on_finish``.
+``wait_for_subscribers``, ``wait_topics``, ``wait_nodes``, ``wait_graph``, ``wait_ready``
+(:class:`kinestream.nodes.streamer.StreamOptions`), ``wait_timeout``, ``exit_on_finish``.
 
 Topics:
 - ``ride/joint_states`` (sensor_msgs/JointState): theta1, theta2, s, theta4,

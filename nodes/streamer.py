@@ -280,8 +280,9 @@ class Streamer:
         return response
 
     def _on_ready(self, message: String) -> None:
+        # a fully qualified name, which a wait names by itself or by its last part
         with self._wake:
-            self._ready.add(message.data)
+            self._ready.update({message.data, message.data.rsplit('/', 1)[-1]})
             self._wake.notify_all()
 
     def _restart_at(self, step: int) -> None:

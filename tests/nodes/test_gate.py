@@ -124,6 +124,7 @@ def test_gate_announces_its_node_once_open(ros_context) -> None:
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
     spinner = Spinner(ros_context, [source, watcher])
+    takers: list[Node] = []
     try:
         watcher.create_subscription(String, '/graph/ready', lambda m: names.append(m.data), durable)
         wait_for(lambda: watcher.count_publishers('/graph/ready') >= 1, TIMEOUT, 'the gate')
@@ -134,12 +135,15 @@ def test_gate_announces_its_node_once_open(ros_context) -> None:
             assert names == []
             time.sleep(0.05)
         taker = Listener('announced_taker', ros_context)
+        takers.append(taker)
         spinner.add(taker)
-        wait_for(lambda: names == ['announced_source'], TIMEOUT, 'the announcement')
+        wait_for(lambda: names == ['/announced_source'], TIMEOUT, 'the announcement')
         wait_for(lambda: taker.received() == [1], TIMEOUT, 'the held message')
         # transient local: a subscriber that comes after the gate opened is told too
         late: list[str] = []
         watcher.create_subscription(String, '/graph/ready', lambda m: late.append(m.data), durable)
-        wait_for(lambda: late == ['announced_source'], TIMEOUT, 'the announcement, late')
+        wait_for(lambda: late == ['/announced_source'], TIMEOUT, 'the announcement, late')
     finally:
         spinner.stop()
+        for each in (source, watcher, *takers):
+            each.destroy_node()

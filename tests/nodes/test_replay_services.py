@@ -227,9 +227,10 @@ def test_replay_waits_for_the_graph_downstream(ros_context, data: Path) -> None:
     assert frames == [*range(20, 25)]
 
 
-def test_replay_waits_for_the_gates_downstream(ros_context, data: Path) -> None:
-    """No frame goes out until a node named in ``wait_ready`` has announced its open gate."""
-    replay = short_replay(ros_context, data, first_frame=20, last_frame=24, wait_ready=['gated'])
+@pytest.mark.parametrize('name', ['gated', '/gated'])
+def test_replay_waits_for_the_gates_downstream(ros_context, data: Path, name: str) -> None:
+    """No frame goes out until a node named in ``wait_ready`` (either way) has opened its gate."""
+    replay = short_replay(ros_context, data, first_frame=20, last_frame=24, wait_ready=[name])
     node, frames, _ = frame_listener(ros_context, 'gates_test')
     spinner = Spinner(ros_context, [replay, node])
     gated = Node('gated', context=ros_context)
