@@ -23,6 +23,7 @@ from kinestream_msgs.msg import MarkerFrame, ReplayStatus
 from kinestream_msgs.srv import Seek
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
     from pathlib import Path
 
 TIMEOUT = 20.0
@@ -195,63 +196,74 @@ def test_replay_repeat_plays_the_range_that_many_times_then_finishes(
     assert statuses[-1].loops_completed == 2
 
 
-def test_replay_waits_for_the_graph_downstream(ros_context, data: Path) -> None:
-    """No frame goes out while a node downstream (``wait_graph``) has not subscribed yet."""
-    torques = '/dynamics/joint_torques'
-    replay = short_replay(
-        ros_context, data, first_frame=20, last_frame=24, wait_graph=[f'{torques}=late_node']
-    )
-    node, frames, _ = frame_listener(ros_context, 'downstream_test')
+def held_back(
+    ros_context,
+    data: Path,
+    late_name: str,
+    release: Callable[[Node], None],
+    *,
+    check: Callable[[CaptureReplay], None] = lambda _: None,
+    **waits: object,
+) -> list[int]:
+    """The frames of a replay waiting (``waits``) for node ``late_name``, which ``release`` readies.
+
+    For a second after the replay has its markers subscriber, no frame may go
+    out (``check`` is asserted meanwhile); then ``release`` readies the node.
+    """
+    replay = short_replay(ros_context, data, first_frame=20, last_frame=24, **waits)
+    node, frames, _ = frame_listener(ros_context, f'{late_name}_listener')
     spinner = Spinner(ros_context, [replay, node])
-    late = Node('late_node', context=ros_context)
+    late = Node(late_name, context=ros_context)
     try:
         wait_for(
             lambda: replay.count_subscribers('/mocap/markers') >= 1,
             TIMEOUT,
             'the markers subscriber',
         )
-        # without wait_graph the stream would begin now; for a second it does not
+        # without the wait the stream would begin now; for a second it does not
         quiet_until = time.monotonic() + 1.0
         while time.monotonic() < quiet_until:
             assert frames == []
-            assert unsubscribed(replay, {torques: ('late_node',)}) == [f'{torques}: late_node']
+            check(replay)
             time.sleep(0.05)
-        late.create_subscription(JointState, torques, lambda _: None, 10)
+        release(late)
         spinner.add(late)
-        wait_for(lambda: len(frames) == 5, TIMEOUT, 'every frame once the late node subscribed')
+        wait_for(lambda: len(frames) == 5, TIMEOUT, 'every frame once the late node is ready')
     finally:
         spinner.stop()
         replay.destroy_node()
         node.destroy_node()
         late.destroy_node()
+    return frames
+
+
+def test_replay_waits_for_the_graph_downstream(ros_context, data: Path) -> None:
+    """No frame goes out while a node downstream (``wait_graph``) has not subscribed yet."""
+    torques = '/dynamics/joint_torques'
+
+    def still_absent(replay: CaptureReplay) -> None:
+        assert unsubscribed(replay, {torques: ('late_node',)}) == [f'{torques}: late_node']
+
+    frames = held_back(
+        ros_context,
+        data,
+        'late_node',
+        lambda late: late.create_subscription(JointState, torques, lambda _: None, 10),
+        check=still_absent,
+        wait_graph=[f'{torques}=late_node'],
+    )
     assert frames == [*range(20, 25)]
 
 
 @pytest.mark.parametrize('name', ['gated', '/gated'])
 def test_replay_waits_for_the_gates_downstream(ros_context, data: Path, name: str) -> None:
     """No frame goes out until a node named in ``wait_ready`` (either way) has opened its gate."""
-    replay = short_replay(ros_context, data, first_frame=20, last_frame=24, wait_ready=[name])
-    node, frames, _ = frame_listener(ros_context, 'gates_test')
-    spinner = Spinner(ros_context, [replay, node])
-    gated = Node('gated', context=ros_context)
-    try:
-        wait_for(
-            lambda: replay.count_subscribers('/mocap/markers') >= 1,
-            TIMEOUT,
-            'the markers subscriber',
-        )
-        # subscribed, but its gate (its own view of its takers) not open: no frame
-        quiet_until = time.monotonic() + 1.0
-        while time.monotonic() < quiet_until:
-            assert frames == []
-            time.sleep(0.05)
-        # a gate with nothing to wait for opens at once, and says so
-        SubscriberGate(gated, [], wanted=0, timeout=TIMEOUT)
-        spinner.add(gated)
-        wait_for(lambda: len(frames) == 5, TIMEOUT, 'every frame once the gate opened')
-    finally:
-        spinner.stop()
-        replay.destroy_node()
-        node.destroy_node()
-        gated.destroy_node()
+    # a gate with nothing to wait for opens at once, and says so
+    frames = held_back(
+        ros_context,
+        data,
+        'gated',
+        lambda late: SubscriberGate(late, [], wanted=0, timeout=TIMEOUT),
+        wait_ready=[name],
+    )
     assert frames == [*range(20, 25)]
