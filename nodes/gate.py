@@ -112,11 +112,16 @@ def unsubscribed(node: Node, waited: Mapping[str, Sequence[str]]) -> list[str]:
     return missing
 
 
+def known_as(fully_qualified: str) -> set[str]:
+    """The names a wait may give a node: ``/ns/name`` itself, and ``name``."""
+    return {fully_qualified, fully_qualified.rsplit('/', 1)[-1]}
+
+
 def _names(endpoints: Sequence[TopicEndpointInfo]) -> set[str]:
     """The nodes of ``endpoints``, by name and by fully qualified name."""
-    return {e.node_name for e in endpoints} | {
-        f'{e.node_namespace.rstrip("/")}/{e.node_name}' for e in endpoints
-    }
+    return set().union(
+        *(known_as(f'{e.node_namespace.rstrip("/")}/{e.node_name}') for e in endpoints)
+    )
 
 
 def published_only(

@@ -42,6 +42,7 @@ from kinestream.nodes.gate import (
     WAIT_GRAPH,
     WAIT_NODES,
     WAIT_READY,
+    known_as,
     parse_wait_nodes,
     published_only,
     unready,
@@ -280,9 +281,8 @@ class Streamer:
         return response
 
     def _on_ready(self, message: String) -> None:
-        # a fully qualified name, which a wait names by itself or by its last part
         with self._wake:
-            self._ready.update({message.data, message.data.rsplit('/', 1)[-1]})
+            self._ready.update(known_as(message.data))  # a gate's fully qualified name
             self._wake.notify_all()
 
     def _restart_at(self, step: int) -> None:
